@@ -233,7 +233,12 @@ def segment_surface_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot
                                     interpolation between two stamps when not whole)
 
     A node whose predecessor's entry is missing (not evaluated at that stamp: off the
-    material) has no memory (c = c1)."""
+    material) has no memory (c = c1).
+
+    Unlike the other kernels this one does not skip rows of ``seg`` whose s bins hold no
+    material (``row_any``): the caller passes only segments that touch a row with material
+    (the simulation's loop compacts the table per engagement map), so the check would be
+    repeated for every segment at every step (about 15 % of the kernel's time)."""
     # literal flags: numba compiles a core for each with the other branches pruned (a
     # runtime flag in the segment loop costs about half the kernel's time)
     if want_moment:
@@ -325,13 +330,14 @@ def _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
             j1 = s_bins[i, 1]
             if j0 < 0:
                 continue
-            busy = False
-            for jj in range(j0, min(j1, n_s - 1) + 1):
-                if row_any[jj]:
-                    busy = True
-                    break
-            if not busy:
-                continue
+            if not mem:  # the surface kernel's callers pass only such segments
+                busy = False
+                for jj in range(j0, min(j1, n_s - 1) + 1):
+                    if row_any[jj]:
+                        busy = True
+                        break
+                if not busy:
+                    continue
             if mode == MODE_MIDPOINT:
                 a = seg[i, C_THETA] - phi
                 if a < 0.0:

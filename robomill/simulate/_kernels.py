@@ -140,10 +140,9 @@ def run_chunk(maps, k0, n_force, R_wt, R_pt, v_tool, w_tool, dt_chip, tab_idx, m
             continue
         for j in range(n_s):
             row_any[j] = False
-        for a in range(n_a):  # contiguous rows of the map
+        for a in range(n_a):  # contiguous rows of the map; branch-free: vectorised
             for j in range(n_s):
-                if mat[a, j]:
-                    row_any[j] = True
+                row_any[j] |= mat[a, j]
         # the segments that can touch material in this map (the map holds for all its time
         # steps): the force kernel then skips nothing
         n_act = 0

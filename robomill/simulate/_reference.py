@@ -184,6 +184,14 @@ class ReferenceDynamics:
             n_rev_s = 1.0 / (dtf_k[k] * fm.steps_per_rev)
             row_any = np.ascontiguousarray(m.any(axis=0))
             s_bins = fm._s_bins(m.shape[1])  # noqa: SLF001
+            # the segments that touch a row with material (the surface kernel takes only
+            # those, as the fast loop passes them)
+            touch = np.array([j0 >= 0 and bool(row_any[j0:min(j1, m.shape[1] - 1) + 1].any())
+                              for j0, j1 in s_bins])
+            c_seg = np.ascontiguousarray(fm._seg[touch])  # noqa: SLF001
+            c_bins = np.ascontiguousarray(s_bins[touch])
+            c_flute = np.ascontiguousarray(fm._flute[touch])  # noqa: SLF001
+            c_ids = np.ascontiguousarray(self.ids[touch])
             for j in range(n):
                 t = int(t_off[k] + j)
                 full = False
@@ -207,12 +215,12 @@ class ReferenceDynamics:
                 if self.coupling and self.chip == "regenerative":
                     f1, tq1, fl1, ph1, m1 = self.scratch
                     nxt = segment_surface_kernel(
-                        fm._seg, s_bins, fm._flute, m, row_any,  # noqa: SLF001
+                        c_seg, c_bins, c_flute, m, row_any,
                         np.ascontiguousarray(v, dtype=np.float64).reshape(1, 3),
                         np.ascontiguousarray(w, dtype=np.float64).reshape(1, 3), dt_chip[k],
                         self.phi, 2.0 * math.pi / fm.steps_per_rev, fm._coeffs,  # noqa: SLF001
                         fm.h_min_mm, fm.ds_mm, fm._mode, f1, tq1, fl1, ph1, m1,  # noqa: SLF001
-                        True, self.ids, self.pred, self.surf_h, self.surf_t, self.stamp,
+                        True, c_ids, self.pred, self.surf_h, self.surf_t, self.stamp,
                         full, self.delay)
                     F_t = f1[0].copy()
                     M_t = m1[0].copy() if self.moments else np.zeros(3)
