@@ -379,13 +379,22 @@ def _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
                 # skip; all on material -> no walk needed
                 all_in = False
                 if kb - k <= 1 and k - kb <= 1 and j1 - j0 <= 1:
-                    m00 = _material(material, k, j0, n_angle, n_s)
-                    m10 = _material(material, kb, j0, n_angle, n_s)
-                    m01 = _material(material, k, j1, n_angle, n_s)
-                    m11 = _material(material, kb, j1, n_angle, n_s)
-                    if not (m00 or m10 or m01 or m11):
+                    # as _material, without its branches: 0 <= j0 < n_s (skipped above
+                    # otherwise), k in [0, n_angle] and kb within one bin of it, so one
+                    # wrap each (booleans as 0/1); bitwise | and & keep it branch-free
+                    kw = k - n_angle * (k >= n_angle)
+                    kbw = kb + n_angle * (kb < 0) - n_angle * (kb >= n_angle)
+                    m00 = material[kw, j0]
+                    m10 = material[kbw, j0]
+                    if j1 < n_s:
+                        m01 = material[kw, j1]
+                        m11 = material[kbw, j1]
+                    else:
+                        m01 = False
+                        m11 = False
+                    if not (m00 | m10 | m01 | m11):
                         continue
-                    all_in = m00 and m10 and m01 and m11
+                    all_in = m00 & m10 & m01 & m11
                 ha = dt_chip * (seg[i, C_DA] * vx + seg[i, C_DA + 1] * vy
                                 + seg[i, C_DA + 2] * vz + seg[i, C_RXDA] * wx
                                 + seg[i, C_RXDA + 1] * wy + seg[i, C_RXDA + 2] * wz)
