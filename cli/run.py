@@ -272,8 +272,19 @@ def _levels(text: str) -> tuple[float, ...]:
     return levels
 
 
+def _simulated_with(summary_path, opts) -> bool:
+    """Whether the run's simulation (its summary, simulation.json) ran with ``opts`` (every
+    :class:`robomill.simulate.SimulationOptions` field): then the compensation's deflection
+    is the validation's first pass (:func:`robomill.simulate.nominal_check`'s
+    ``model_pass``)."""
+    from robomill.artefacts import read_json
+    got = read_json(summary_path, "simulation_summary", 1).meta.get("options") or {}
+    return all(k in got and got[k] == v for k, v in opts.to_dict().items())
+
+
 def _trials(c, tp, comp, placement, robot, coeffs, opts, *, apt_file, f, robot_file,
-            material, n, seed, workers, scheduler, as_json, levels=(1.0,)):
+            material, n, seed, workers, scheduler, as_json, levels=(1.0,),
+            model_pass=False):
     """The robustness trials: in this process with --workers 1, else on a Dask cluster (a
     local one of --workers processes, or --scheduler's), each trial sent as plain data and
     the trials gathered in order, so the results are the same bytes either way."""
@@ -284,7 +295,7 @@ def _trials(c, tp, comp, placement, robot, coeffs, opts, *, apt_file, f, robot_f
     shared, specs = trial_specs(apt_file, f["compensation"], robot_file,
                                 tool_length_mm=robot.tool_length_mm, material=material,
                                 placement=placement, options=opts, n=n, seed=seed,
-                                levels=levels)
+                                levels=levels, model_pass=model_pass)
     n = len(specs)
     bar = None
     if c.interactive and not as_json:
@@ -354,9 +365,11 @@ def _validate(c, apt_file, out, f, robot_file, material, voxel_mm, steps_per_rev
     comp = read_npz(f["compensation"], "compensation", 1).arrays
     opts = SimulationOptions(voxel_mm=voxel_mm, steps_per_rev=steps_per_rev,
                              dynamics=not no_dynamics)
+    # the run's own simulation is the validation's first pass when it ran with these options
+    model_pass = _simulated_with(Path(f["simulation"]).with_suffix(".json"), opts)
     with _validation_progress(c, as_json) as progress:
         nominal, w_unc, w_com = nominal_check(tp, comp, placement, robot, coeffs, opts,
-                                              progress=progress)
+                                              progress=progress, model_pass=model_pass)
     cuts = [{"cut": i + 1, "first_line": u.first_line, "length_mm": u.length_mm,
              "uncompensated_max_mm": u.max_mm, "uncompensated_rms_mm": u.rms_mm,
              "compensated_max_mm": k.max_mm, "compensated_rms_mm": k.rms_mm,
@@ -371,7 +384,7 @@ def _validate(c, apt_file, out, f, robot_file, material, voxel_mm, steps_per_rev
         trials = _trials(c, tp, comp, placement, robot, coeffs, opts, apt_file=apt_file, f=f,
                          robot_file=robot_file, material=material, n=n, seed=seed,
                          workers=workers, scheduler=scheduler, as_json=as_json,
-                         levels=levels)
+                         levels=levels, model_pass=model_pass)
         main_level = 1.0 if 1.0 in levels else levels[0]
         result["robustness"] = {
             "model_error": ModelError().to_dict(), "level": main_level,

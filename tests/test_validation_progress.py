@@ -26,8 +26,17 @@ def test_the_nominal_check_reports_every_pass_and_gives_the_same_numbers():
     quiet = nominal_check(tp, comp, PLACE, robot, coeffs, opts)
     assert got[0].to_dict() == quiet[0].to_dict()
     assert [w.to_dict() for w in got[1] + got[2]] == [w.to_dict() for w in quiet[1] + quiet[2]]
-    assert list(seen) == ["simulation 1 of 3", "simulation 2 of 3", "simulation 3 of 3",
+    assert list(seen) == ["pass 1", "pass 2, uncompensated", "pass 2, compensated",
                           "walls, stock 1 of 1 (uncompensated)",
+                          "walls, stock 1 of 1 (compensated)"]
+    # with the job's own simulation as pass 1 (the compensation's deflection): two
+    # simulations, and the ideal stock machined once for both programs' walls
+    seen.clear()
+    nominal_check(tp, comp | {"deflection_mm": a["deflection_mm"]}, PLACE, robot, coeffs, opts,
+                  model_pass=True,
+                  progress=lambda what, d, n: seen.setdefault(what, []).append((d, n)))
+    assert list(seen) == ["pass 2, uncompensated", "pass 2, compensated",
+                          "walls, the ideal stock", "walls, stock 1 of 1 (uncompensated)",
                           "walls, stock 1 of 1 (compensated)"]
     for what, calls in seen.items():
         done = [d for d, _ in calls]

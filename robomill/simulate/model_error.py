@@ -205,9 +205,11 @@ def geometric_error_mm(robot: RobotModel, kin_robot: RobotModel, axes_rad: np.nd
 def model_error_trial(toolpath, comp_arrays: dict, placement, robot: RobotModel,
                       coefficients: CuttingCoefficients, k: int, *, seed: int = 0,
                       error: ModelError = ModelError(), level: float = 1.0,
-                      options=None) -> Trial:
+                      options=None, model_pass: bool = False) -> Trial:
     """Trial ``k`` at ``level``: the ideal and the compensated program machined by one true
-    robot and material (module doc); seeded by (seed, k) and the level."""
+    robot and material (module doc); seeded by (seed, k) and the level. ``model_pass``:
+    see :func:`robomill.simulate.validation.robustness_trial` (used when the error is
+    zero: the true robot and material are the model)."""
     from .simulation import SimulationOptions
     opts = options if options is not None else SimulationOptions()
     err = error.scaled(level)
@@ -228,7 +230,10 @@ def model_error_trial(toolpath, comp_arrays: dict, placement, robot: RobotModel,
     wrench = np.concatenate([force @ W[:3, :3].T, moment @ W[:3, :3].T], axis=1)
     e_geo = geometric_error_mm(robot, kin_robot, np.radians(comp_arrays["axes_deg"]), W,
                                wrench, math.radians(err.backlash_deg), cutting)
-    e_unc, e_comp = machine(toolpath, comp_arrays, placement, dyn_robot, true_coeffs, opts)
+    exact = model_pass and all(v == 0 for v in err.to_dict().values()
+                               if not isinstance(v, bool))
+    e_unc, e_comp = machine(toolpath, comp_arrays, placement, dyn_robot, true_coeffs, opts,
+                            first_deflection=comp_arrays["deflection_mm"] if exact else None)
     ks = np.array(dyn_robot.stiffness_Nmm_per_rad) / np.array(robot.stiffness_Nmm_per_rad)
     return Trial(int(k), (float(ks.min()), float(ks.max())),
                  tuple(float(a / b) if b else 1.0 for a, b in

@@ -156,7 +156,8 @@ class Trial:
 
 def machine(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
             coefficients: CuttingCoefficients, options, passes: int = 2,
-            first_grid: list | None = None, progress=None) -> tuple[np.ndarray, np.ndarray]:
+            first_grid: list | None = None, progress=None,
+            first_deflection: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The errors (P, 3), workpiece frame, of the ideal and of the compensated program
     machined by ``robot`` in ``coefficients``' material, simulated in full.
 
@@ -165,13 +166,24 @@ def machine(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
     uncompensated program's own path): deflection d_1 under those forces, actual path
     = command + d_1. Each further pass machines through the last actual path, so that the
     forces follow the engagement of the deflected tool (a fixed point; the second pass
-    changes the uncompensated error by a few percent, the compensated one hardly). The
+    changes the uncompensated error by a few percent; where a cut vibrates, the compensated
+    program's second pass shows the vibration that a mirrored deflection does not follow,
+    whose phase the smallest change of the path moves: docs/validation.md). The
     deflection of a pass is the robot's at the poses of the path it machines, which differ
     from the commanded ones by the deflection (< 1 mm in 1.5 m of arm: a negligible change
-    of the compliance). Pass 1 is shared by both programs. ``first_grid``: a list that
-    receives pass 1's machined stock (the stock cut along the ideal path). ``progress``:
-    called as ``progress(what, done, total)`` while each simulation runs (``what`` names
-    the simulation, e.g. "simulation 2 of 3"; done and total in simulated seconds)."""
+    of the compliance). Pass 1 is shared by both programs.
+
+    ``first_deflection``: d_1 at the points when it is already known, i.e. the deflection
+    of :func:`robomill.simulate.simulation.simulate` along the ideal path with this robot,
+    material and options (the compensation's ``deflection_mm``: the job's own simulation,
+    which machined that path through the program's own moves); else pass 1 is simulated
+    here, through the points. The two differ by the sampling: on the stairway sample by at
+    most 0.005 mm of a 0.10 mm deflection (docs/validation.md).
+
+    ``first_grid``: a list that receives pass 1's machined stock (the stock cut along the
+    ideal path) when pass 1 is simulated here. ``progress``: called as ``progress(what,
+    done, total)`` while each simulation runs (``what`` names the simulation, e.g. "pass
+    2, uncompensated"; done and total in simulated seconds)."""
     from .simulation import simulate
     ideal_p = np.asarray(comp_arrays["tcp_ideal_mm"], dtype=np.float64)
     axis = np.asarray(comp_arrays["tool_axis"], dtype=np.float64)
@@ -181,13 +193,10 @@ def machine(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
     rpm = np.asarray(comp_arrays["spindle_rpm"], dtype=np.float64)
     cmd_p = np.asarray(comp_arrays["tcp_comp_mm"], dtype=np.float64)
     n = len(ideal_p)
-    n_sims = 1 + 2 * (passes - 1)
-    count = [0]
 
-    def deflection_through(where: np.ndarray, grid_out: list | None = None) -> np.ndarray:
+    def deflection_through(where: np.ndarray, what: str,
+                           grid_out: list | None = None) -> np.ndarray:
         tp = program_toolpath(toolpath, where, axis, kind, feed, rpm, line)
-        count[0] += 1
-        what = f"simulation {count[0]} of {n_sims}"
         res = simulate(tp, placement, robot, material=coefficients, options=options,
                        progress=None if progress is None else
                        (lambda done, total: progress(what, done, total)))
@@ -195,12 +204,17 @@ def machine(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
             grid_out.append(res.grid)
         return at_points(res.arrays, n, "deflection_mm")
 
-    d1 = deflection_through(ideal_p, first_grid)
+    if first_deflection is not None:
+        d1 = np.asarray(first_deflection, dtype=np.float64)
+        if d1.shape != ideal_p.shape:
+            raise ValueError(f"first_deflection has shape {d1.shape}, not {ideal_p.shape}")
+    else:
+        d1 = deflection_through(ideal_p, "pass 1", first_grid)
     out = []
-    for cmd in (ideal_p, cmd_p):
+    for cmd, name in ((ideal_p, "uncompensated"), (cmd_p, "compensated")):
         where = cmd + d1
-        for _ in range(passes - 1):
-            where = cmd + deflection_through(where)
+        for k in range(2, passes + 1):
+            where = cmd + deflection_through(where, f"pass {k}, {name}")
         out.append(where - ideal_p)
     return out[0], out[1]
 
@@ -213,20 +227,25 @@ def trial_rng(seed: int, k: int) -> np.random.Generator:
 
 def robustness_trial(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
                      coefficients: CuttingCoefficients, k: int, *, seed: int = 0,
-                     error=None, level: float = 1.0, options=None) -> Trial:
+                     error=None, level: float = 1.0, options=None,
+                     model_pass: bool = False) -> Trial:
     """Trial ``k`` of :func:`robustness_study`: the ideal and the compensated program
     machined on one true robot and material that differ from the model by ``error``
     (a :class:`robomill.simulate.model_error.ModelError`, its default sizes when None)
-    times ``level``."""
+    times ``level``. ``model_pass``: ``comp_arrays["deflection_mm"]`` is the model's own
+    simulation with ``options`` (see :func:`machine`'s ``first_deflection``), so a trial
+    whose true robot is the model (no error) takes it as its pass 1, as
+    :func:`nominal_check` does."""
     from .model_error import ModelError, model_error_trial
     return model_error_trial(toolpath, comp_arrays, placement, robot, coefficients, k,
                              seed=seed, error=ModelError() if error is None else error,
-                             level=level, options=options)
+                             level=level, options=options, model_pass=model_pass)
 
 
 def robustness_study(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
                      coefficients: CuttingCoefficients, *, n: int, seed: int = 0,
-                     error=None, levels=(1.0,), options=None, progress=None) -> list[Trial]:
+                     error=None, levels=(1.0,), options=None, progress=None,
+                     model_pass: bool = False) -> list[Trial]:
     """Machine the ideal and the compensated program on ``n`` true robots and materials at
     each level of model error (see :mod:`robomill.simulate.model_error`), one trial after
     another in this process. ``comp_arrays``: the arrays of the nominal compensation.npz;
@@ -239,7 +258,8 @@ def robustness_study(toolpath: Toolpath, comp_arrays: dict, placement, robot: Ro
         for k in range(n):
             trials.append(robustness_trial(toolpath, comp_arrays, placement, robot,
                                            coefficients, k, seed=seed, error=error,
-                                           level=float(level), options=options))
+                                           level=float(level), options=options,
+                                           model_pass=model_pass))
             if progress is not None:
                 progress(len(trials), total)
     return trials
@@ -281,7 +301,7 @@ def _file(spec: dict, key: str, suffix: str) -> str | None:
 
 def trial_specs(apt_path, compensation_path, robot_path, *, tool_length_mm, material,
                 placement, options, n: int, seed: int, error=None,
-                levels=(1.0,)) -> tuple[dict, list[dict]]:
+                levels=(1.0,), model_pass: bool = False) -> tuple[dict, list[dict]]:
     """The tasks of an n-trial study at each level for :func:`run_trial_spec`: (the inputs
     every trial shares: the files' bytes, to send once; one small dict per trial, with the
     paths, the job's parameters, a digest of all inputs that keys a worker's cache, its
@@ -301,7 +321,8 @@ def trial_specs(apt_path, compensation_path, robot_path, *, tool_length_mm, mate
             "robot_path": resolved(robot_path), "tool_length_mm": tool_length_mm,
             "material": material, "placement": placement_spec(placement),
             "options": options.to_dict(), "seed": int(seed),
-            "error": (ModelError() if error is None else error).to_dict()}
+            "error": (ModelError() if error is None else error).to_dict(),
+            "model_pass": bool(model_pass)}
     h = hashlib.sha256()
     for k in ("apt", "compensation", "robot"):
         h.update(hashlib.sha256(shared[k] or b"").digest())
@@ -364,7 +385,8 @@ def run_trial_spec(spec: dict) -> dict:
     opts = SimulationOptions(**spec.get("options", {}))
     return robustness_trial(tp, comp, placement, robot, coeffs, int(spec["k"]),
                             seed=int(spec["seed"]), error=ModelError(**spec["error"]),
-                            level=float(spec.get("level", 1.0)), options=opts).to_dict()
+                            level=float(spec.get("level", 1.0)), options=opts,
+                            model_pass=bool(spec.get("model_pass", False))).to_dict()
 
 
 @dataclass(frozen=True)
@@ -416,6 +438,21 @@ def cut_stock(grid, toolpath: Toolpath, shape, progress=None) -> None:
     remove_steps(grid, shape, steps, progress)
 
 
+def machined_stock(toolpath: Toolpath, position_mm: np.ndarray, axis: np.ndarray,
+                   kind: np.ndarray, line: np.ndarray, voxel_mm: float, progress=None):
+    """The job's stock (``voxel_mm`` voxels) machined along the points ``position_mm`` with
+    the tool axes ``axis`` (:func:`cut_stock`; the feed and speed do not matter to the
+    removal). ``progress(done, total)`` in volume steps."""
+    from robomill.process import resolve_cutters, stock_grid
+    n = len(position_mm)
+    g = stock_grid(toolpath, voxel_mm)
+    cut_stock(g, program_toolpath(toolpath, np.asarray(position_mm, dtype=np.float64), axis,
+                                  kind, np.where(np.asarray(kind) == KIND_FEED, 1000.0, np.nan),
+                                  np.full(n, 1000.0), line),
+              resolve_cutters(toolpath).shapes[0], progress)
+    return g
+
+
 def wall_errors(toolpath: Toolpath, ideal_p: np.ndarray, axis: np.ndarray,
                 actual_p: np.ndarray, kind: np.ndarray, line: np.ndarray,
                 runs: list[np.ndarray], *, voxel_mm: float = 0.1, spacing_mm: float = 1.0,
@@ -425,19 +462,15 @@ def wall_errors(toolpath: Toolpath, ideal_p: np.ndarray, axis: np.ndarray,
     ``ideal_grid``: the stock already machined along the ideal path (e.g. the first pass of
     :func:`machine`, which plans the same volume steps on the same grid), only read.
     ``progress(what, done, total)``: called while the stock is machined (volume steps)."""
-    from robomill.process import resolve_cutters, stock_grid
+    from robomill.process import resolve_cutters
     shape = resolve_cutters(toolpath).shapes[0]
-    feed = np.where(np.asarray(kind) == KIND_FEED, 1000.0, np.nan)
-    rpm = np.full(len(ideal_p), 1000.0)
     grids = [] if ideal_grid is None else [ideal_grid]
     todo = (ideal_p, actual_p) if ideal_grid is None else (actual_p,)
     for i, p in enumerate(todo):
-        g = stock_grid(toolpath, voxel_mm)
-        cut_stock(g, program_toolpath(toolpath, np.asarray(p, dtype=np.float64), axis, kind,
-                                      feed, rpm, line), shape,
-                  None if progress is None else
-                  (lambda d, n, what=f"walls, stock {i + 1} of {len(todo)}": progress(what, d, n)))
-        grids.append(g)
+        grids.append(machined_stock(toolpath, p, axis, kind, line, voxel_mm,
+                                    None if progress is None else
+                                    (lambda d, n, what=f"walls, stock {i + 1} of {len(todo)}":
+                                     progress(what, d, n))))
     R = shape.radius_mm
     out = []
     for r in runs:
@@ -485,12 +518,17 @@ def _same_grid(grid, toolpath: Toolpath, voxel_mm: float) -> bool:
 
 def nominal_check(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
                   coefficients: CuttingCoefficients, options=None, walls: bool = True,
-                  progress=None) -> tuple[Trial, list[WallError], list[WallError]]:
+                  progress=None, model_pass: bool = False
+                  ) -> tuple[Trial, list[WallError], list[WallError]]:
     """The ideal and the compensated program machined on the nominal robot and material
     (:func:`machine`): the predicted machining error without and with compensation when
     the model is right. With ``walls``, also the machined walls and floors of each cut read
     off the voxel model (:func:`wall_errors`). ``progress(what, done, total)``: see
-    :func:`machine` and :func:`wall_errors` (``what`` names the program for the walls)."""
+    :func:`machine` and :func:`wall_errors` (``what`` names the program for the walls).
+    ``model_pass``: ``comp_arrays["deflection_mm"]`` is the deflection of the job's own
+    simulation with this robot, material and ``options`` (true of a compensation made from
+    it); it is then pass 1 (:func:`machine`'s ``first_deflection``) instead of simulating
+    the ideal path again."""
     from .simulation import SimulationOptions
     opts = options if options is not None else SimulationOptions()
     ideal_p = np.asarray(comp_arrays["tcp_ideal_mm"], dtype=np.float64)
@@ -499,17 +537,24 @@ def nominal_check(toolpath: Toolpath, comp_arrays: dict, placement, robot: Robot
     runs = cut_runs(comp_arrays["kind"], np.asarray(comp_arrays["force_mean_N"]), line)
     first: list = []
     e_unc, e_com = machine(toolpath, comp_arrays, placement, robot, coefficients, opts,
-                           first_grid=first, progress=progress)
+                           first_grid=first, progress=progress,
+                           first_deflection=comp_arrays["deflection_mm"] if model_pass
+                           else None)
     unc = cut_errors(e_unc, ideal_p, axis, runs, line)
     com = cut_errors(e_com, ideal_p, axis, runs, line)
     w_unc: list[WallError] = []
     w_com: list[WallError] = []
     if walls:
         kind = np.asarray(comp_arrays["kind"])
-        # the stock along the ideal path: pass 1 of machine() cut it already (the same
-        # program, grid and volume steps), so it is not machined again for each program
+        # the stock along the ideal path: a pass 1 simulated by machine() cut it already
+        # (the same program, grid and volume steps); else it is machined here, once for
+        # both programs
         ideal_grid = first[0] if first and _same_grid(first[0], toolpath, opts.voxel_mm) \
             else None
+        if ideal_grid is None:
+            ideal_grid = machined_stock(toolpath, ideal_p, axis, kind, line, opts.voxel_mm,
+                                        None if progress is None else
+                                        (lambda d, n: progress("walls, the ideal stock", d, n)))
         def named(program):
             if progress is None:
                 return None
