@@ -31,6 +31,10 @@ def program_name(apt_file: str) -> str:
 @click.option("--starts", type=click.IntRange(min=1), default=8, show_default=True,
               help="Placement annealing starts.")
 @click.option("--allow-chatter", is_flag=True, help="Go on where design predicts chatter.")
+@click.option("--allow-worse", is_flag=True,
+              help="Write the program even where the nominal validation finds a cut "
+                   "machined worse with compensation than without (a warning instead of "
+                   "exit 1).")
 @click.option("--robot", "robot_file", type=click.Path(dir_okay=False), default=None)
 @click.option("--cell", "cell_file", type=click.Path(dir_okay=False), default=None)
 @click.option("--tool-length", "tool_length_mm", type=float, default=None)
@@ -86,7 +90,7 @@ def command(ctx, apt_file, out_dir, name, seed, starts, allow_chatter, robot_fil
             tool_length_mm, material, frf_file, iterations, voxel_mm, steps_per_rev,
             no_dynamics, time_series, krl_config, validate, robustness_n, robustness_seed,
             error_levels, workers, scheduler, with_report, force, as_json, rpm_min,
-            rpm_max, tool_frf_file=None) -> None:
+            rpm_max, tool_frf_file=None, allow_worse=False) -> None:
     """Run place, design, simulate, compensate and emit-krl on JOB.apt.
 
     Reads JOB.apt (and the files its annotations name), the built-in robot, cell and
@@ -141,7 +145,7 @@ def command(ctx, apt_file, out_dir, name, seed, starts, allow_chatter, robot_fil
                     steps_per_rev, no_dynamics, krl_config, validate, robustness_n,
                     robustness_seed, levels, workers, scheduler, with_report, force,
                     as_json, time_series, rpm_min=rpm_min, rpm_max=rpm_max,
-                    tool_frf_file=tool_frf_file)
+                    tool_frf_file=tool_frf_file, allow_worse=allow_worse)
     except BaseException:
         if created:  # a failed run leaves no empty folder it made
             _remove_empty_folders(out)
@@ -168,7 +172,7 @@ def _run_stages(ctx, out, name, f, apt_file, seed, starts, allow_chatter, robot_
                 steps_per_rev, no_dynamics, krl_config, validate, robustness_n,
                 robustness_seed, levels, workers, scheduler, with_report, force,
                 as_json, time_series=False, rpm_min=None, rpm_max=None,
-                tool_frf_file=None) -> None:
+                tool_frf_file=None, allow_worse=False) -> None:
     from robomill_cli.main import main as root
 
     c = get_ctx()
@@ -196,14 +200,14 @@ def _run_stages(ctx, out, name, f, apt_file, seed, starts, allow_chatter, robot_
           time_series=time_series, png_file=f["stock_png"], force=force, **common)
     stage("compensate", simulation=f["simulation"], output=f["compensation"],
           iterations=iterations, force=force, **common)
-    stage("emit-krl", compensation=f["compensation"], output=f["src"],
-          krl_config=krl_config, cell_file=cell_file, apt_file=apt_file, force=force,
-          **common)
 
+    # the validation before the program: a compensation that machines a cut worse than
+    # none writes no program (exit 1) unless --allow-worse
+    worse = []
     if validate or robustness_n:
-        validation = _validate(c, apt_file, out, f, robot_file, material, voxel_mm,
-                               steps_per_rev, no_dynamics, robustness_n, robustness_seed,
-                               as_json, workers, scheduler, levels)
+        validation, worse = _validate(c, apt_file, out, f, robot_file, material, voxel_mm,
+                                      steps_per_rev, no_dynamics, robustness_n,
+                                      robustness_seed, as_json, workers, scheduler, levels)
         from robomill.artefacts import sha256_file, write_json
         write_json(out / "validation.json", "validation", 1, validation,
                    inputs={"apt": sha256_file(apt_file),
@@ -212,7 +216,22 @@ def _run_stages(ctx, out, name, f, apt_file, seed, starts, allow_chatter, robot_
                             "error_levels": list(levels), "voxel_mm": voxel_mm,
                             "steps_per_rev": steps_per_rev, "dynamics": not no_dynamics},
                    units={"*_mm": "mm, workpiece frame"})
+    if worse and not allow_worse:
+        from robomill.errors import UnsafeJobError
+        raise UnsafeJobError(
+            f"{apt_file}: the compensation machines {len(worse)} cut(s) worse than no "
+            "compensation in the nominal validation (OUT/validation.json); no program "
+            "written (a mirrored deflection does not correct a cut that vibrates: lower "
+            "a_p or choose another speed; --allow-worse writes it anyway)", worse)
+    for w in worse:
+        if not as_json:
+            c.err.print(f"warning: line {w.line}: {w.message}", markup=False)
+    stage("emit-krl", compensation=f["compensation"], output=f["src"],
+          krl_config=krl_config, cell_file=cell_file, apt_file=apt_file, force=force,
+          **common)
     summary = run_summary(out, name)
+    if worse:
+        summary["validation"]["findings"] = [w.to_dict() for w in worse]
     from robomill.artefacts import atomic_write_bytes, dumps_json
     atomic_write_bytes(out / "run.json", dumps_json(summary))
     if with_report:
@@ -344,14 +363,15 @@ def _validation_progress(c, as_json):
 
 def _validate(c, apt_file, out, f, robot_file, material, voxel_mm, steps_per_rev,
               no_dynamics, n, seed, as_json, workers=1, scheduler=None,
-              levels=(1.0,)) -> dict:
-    """The nominal re-simulation of the compensated program and the robustness study."""
+              levels=(1.0,)) -> tuple[dict, list]:
+    """The nominal re-simulation of the compensated program and the robustness study, and
+    the cuts it finds worse with compensation than without (findings)."""
     from robomill.apt import read_apt
     from robomill.artefacts import read_npz, sha256_file
     from robomill.process import coefficients_for
     from robomill.robot import build_robot
     from robomill.simulate import SimulationOptions
-    from robomill.simulate import nominal_check, summarise
+    from robomill.simulate import nominal_check, summarise, worse_cuts
 
     from .simulate import _placement
 
@@ -378,7 +398,8 @@ def _validate(c, apt_file, out, f, robot_file, material, voxel_mm, steps_per_rev
     for cut, wu, wc in zip(cuts, w_unc, w_com):
         cut["walls_uncompensated"] = wu.to_dict()
         cut["walls_compensated"] = wc.to_dict()
-    result = {"nominal": {"cuts": cuts}}
+    worse = worse_cuts(nominal)
+    result = {"nominal": {"cuts": cuts, "findings": [w.to_dict() for w in worse]}}
     if n:
         from robomill.simulate.model_error import ModelError, gain_curve
         trials = _trials(c, tp, comp, placement, robot, coeffs, opts, apt_file=apt_file, f=f,
@@ -394,7 +415,7 @@ def _validate(c, apt_file, out, f, robot_file, material, voxel_mm, steps_per_rev
         if len(levels) > 1:
             result["model_error_curve"] = gain_curve(
                 [(lv, [t for t in trials if t.level == lv]) for lv in levels])
-    return result
+    return result, worse
 
 
 def run_summary(out: Path, name: str) -> dict:

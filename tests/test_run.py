@@ -87,3 +87,38 @@ def test_run_refuses_a_part_that_cannot_fit_before_any_stage_output(tmp_path):
     assert r.exit_code == 1, r.output
     assert "cannot be placed" in r.output and "2140.0 x 940.0 mm footprint" in r.output
     assert not any(out.iterdir()) if out.exists() else True
+
+
+def test_worse_cuts_are_the_cuts_the_compensation_makes_worse():
+    from robomill.simulate.validation import CutError, Trial, WORSE_MARGIN_MM, worse_cuts
+    ce = lambda line, m: CutError(line, line + 4, 10.0, m, m, m, m, m, m)  # noqa: E731
+    t = Trial(-1, (1, 1), (1,) * 6, (ce(10, 0.20), ce(20, 0.10), ce(30, 0.10)),
+              (ce(10, 0.05), ce(20, 0.10 + 0.9 * WORSE_MARGIN_MM), ce(30, 0.13)))
+    (f,) = worse_cuts(t)  # cut 2 within the margin is not worse; cut 3 is
+    assert f.kind == "compensation-worse" and f.line == 30
+    assert f.message == ("cut 3 (lines 30-34): max error 0.1300 mm with compensation, "
+                         "0.1000 mm without (nominal validation)")
+    assert [g.line for g in worse_cuts(t, margin_mm=0.0)] == [20, 30]
+
+
+def test_run_writes_no_program_where_compensation_is_worse(tmp_path, monkeypatch):
+    """The rule's wiring: with the margin below any difference every cut counts as worse
+    (the coarse stairway's compensated errors are smaller, so the margin is made negative
+    by more than the uncompensated errors): exit 1, validation.json with the findings, no
+    program; --allow-worse writes it with a warning."""
+    import robomill.simulate.validation as V
+    monkeypatch.setattr(V, "WORSE_MARGIN_MM", -10.0)
+    r = CliRunner().invoke(main, coarse(tmp_path / "a")[:-1] + ["--no-report"])
+    assert r.exit_code == 1, r.output
+    assert "the compensation machines 2 cut(s) worse than no compensation" in r.output
+    assert "line 26: [compensation-worse] cut 1 (lines 26-" in r.output
+    names = {p.name for p in (tmp_path / "a").iterdir()}
+    assert "validation.json" in names and "compensation.npz" in names
+    assert not any(n.endswith((".src", ".dat")) for n in names) and "run.json" not in names
+    v = json.loads((tmp_path / "a" / "validation.json").read_text())
+    assert [f["line"] for f in v["nominal"]["findings"]] == [26, 36]
+    r = CliRunner().invoke(main, coarse(tmp_path / "b") + ["--no-report", "--allow-worse"])
+    assert r.exit_code == 0, r.output
+    summary = json.loads(r.stdout)
+    assert summary["program_files"] == ["STAIRWAY.dat", "STAIRWAY.src"]
+    assert [f["line"] for f in summary["validation"]["findings"]] == [26, 36]

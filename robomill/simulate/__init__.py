@@ -24,6 +24,7 @@ _EXPORTS = {
     "summarise":         "validation",
     "Trial":             "validation",
     "trial_specs":       "validation",
+    "worse_cuts":        "validation",
 }
 
 __all__ = sorted(_EXPORTS)

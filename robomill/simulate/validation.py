@@ -569,6 +569,28 @@ def nominal_check(toolpath: Toolpath, comp_arrays: dict, placement, robot: Robot
     return Trial(-1, (1.0, 1.0), (1.0,) * 6, tuple(unc), tuple(com)), w_unc, w_com
 
 
+WORSE_MARGIN_MM = 0.005  # two simulations of one path differ by up to this (docs/validation.md)
+
+
+def worse_cuts(trial: Trial, margin_mm: float | None = None) -> list:
+    """The cuts whose compensated max error exceeds the uncompensated one by more than
+    ``margin_mm`` (default :data:`WORSE_MARGIN_MM`, the validation's own sampling noise), as
+    :class:`robomill.errors.Finding` ("compensation-worse", at the cut's first line): where
+    the mirrored deflection makes the part worse than no compensation, e.g. a cut whose
+    deflection is mostly vibration."""
+    from robomill.errors import Finding
+    margin = WORSE_MARGIN_MM if margin_mm is None else float(margin_mm)
+    out = []
+    for i, (u, c) in enumerate(zip(trial.uncompensated, trial.compensated)):
+        if c.max_mm > u.max_mm + margin:
+            out.append(Finding(
+                "compensation-worse",
+                f"cut {i + 1} (lines {u.first_line}-{u.last_line}): max error "
+                f"{c.max_mm:.4f} mm with compensation, {u.max_mm:.4f} mm without "
+                "(nominal validation)", u.first_line))
+    return out
+
+
 def summarise(trials: list[Trial]) -> dict:
     """Distribution over the trials of each cut's max error, uncompensated and
     compensated, and the share of the error the compensation removes."""
