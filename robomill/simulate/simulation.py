@@ -185,6 +185,9 @@ def world_tool_poses(world_T_workpiece: np.ndarray, position_mm: np.ndarray,
     return tool_poses(pw, aw, math.radians(tool_rotation_deg))
 
 
+_FK_BLOCK = 16384  # poses per block of track_ik's forward-kinematics check
+
+
 def track_ik(robot: RobotModel, world_T_tool: np.ndarray, lines=None, *,
              status: int | None = None, first_axes_deg=None, max_jump_deg: float = 5.0,
              tol_mm: float = 1e-6, tol_rad: float = 1e-8) -> tuple[np.ndarray, list[Finding]]:
@@ -234,10 +237,16 @@ def track_ik(robot: RobotModel, world_T_tool: np.ndarray, lines=None, *,
     a = axes[:n_ok].copy()
     a += TWO_PI * np.round((best.axes_rad - a[0]) / TWO_PI)
     qq = robot.q_from_axes(a)
-    F = robot.fk_batch(qq)
-    T = world_T_tool[:n_ok]
-    dp = np.abs(F[:, :3, 3] - T[:, :3, 3]).max(axis=1)
-    dr = np.abs(F[:, :3, :3] - T[:, :3, :3]).max(axis=(1, 2))
+    # the forward-kinematics check in blocks: its temporaries (~400 B a pose) stay small on
+    # a long path (the same numbers, pose by pose)
+    dp = np.empty(n_ok)
+    dr = np.empty(n_ok)
+    for b0 in range(0, n_ok, _FK_BLOCK):
+        b1 = min(b0 + _FK_BLOCK, n_ok)
+        F = robot.fk_batch(qq[b0:b1])
+        T = world_T_tool[b0:b1]
+        dp[b0:b1] = np.abs(F[:, :3, 3] - T[:, :3, 3]).max(axis=1)
+        dr[b0:b1] = np.abs(F[:, :3, :3] - T[:, :3, :3]).max(axis=(1, 2))
     wrong = np.flatnonzero((dp > tol_mm) | (dr > tol_rad * 10))
     if len(wrong):
         i = int(wrong[0])
