@@ -1,7 +1,9 @@
 """numba kernels of the placement stage: batch analytic inverse kinematics for one chosen
 KUKA status, the TCP pose from a tool axis and a spin, and the per-pose evaluation of a
 placement (reachability, joint limits, singularities, axis continuity, capsule/box
-clearance and the translational TCP deflection).
+clearance and the translational TCP deflection); ``evaluate_placement`` wraps the last with
+the stock's workspace and overlap checks and the reductions, so that one annealing step is
+one call (issue 15: the Python around the kernel cost half as much as the kernel).
 
 Private: ``robomill/place/placement.py`` validates and prepares the arrays; these kernels assume
 contiguous float64/int64 arrays of the right shapes and only compute. Each is tested
@@ -31,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from robomill.cell import _point_box_dist
-from robomill.robot import _chain, _elastic_columns
+from robomill.robot import _alpha_cos_sin, _chain_cs, _elastic_columns
 
 TWO_PI = 2.0 * math.pi
 
@@ -189,11 +191,14 @@ def tool_frame(pos, axis, spin, ref, R, p):
 
 
 @njit(cache=True)
-def ik_analytic(Rt, pt, geo, alpha, xyz, qidx, qsign, tcp, ax_sign, ax_off, status,
-                Rw, pw, axes):
+def ik_analytic(Rt, pt, geo, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign, ax_off, status,
+                Rw, pw, axes, q, N):
     """One configuration of the TCP pose (Rt, pt) (base frame) with the given status.
     Writes KUKA axes (rad, each in (-pi, pi]) into ``axes``; returns (ok, reach_deficit_mm)
-    where ok is False when the wrist centre is out of the arm's reach (deficit > 0 then)."""
+    where ok is False when the wrist centre is out of the arm's reach (deficit > 0 then).
+    ``cos_a``, ``sin_a``: the frames' alpha (``robomill.robot._alpha_cos_sin``); ``q`` (6,)
+    and ``N`` (3, 3) are scratch; Rw, pw hold frames 1..5 afterwards (the rest is not
+    written)."""
     z1 = geo[0]
     # flange and wrist centre
     fx = pt[0] - (Rt[0, 0] * tcp[0] + Rt[0, 1] * tcp[1] + Rt[0, 2] * tcp[2])
@@ -242,15 +247,15 @@ def ik_analytic(Rt, pt, geo, alpha, xyz, qidx, qsign, tcp, ax_sign, ax_off, stat
     vx = l20 + c3 * w40 - s3 * w41
     vy = l21 + s3 * w40 + c3 * w41
     th2 = math.atan2(uy, ux) - math.atan2(vy, vx)
-    q = np.zeros(6)
+    for i in range(3, 6):
+        q[i] = 0.0
     q[0] = th1 / s[0]
     q[1] = th2 / s[1]
     q[2] = th3 / s[2]
-    _chain(q, alpha, xyz, qidx, qsign, tcp, Rw, pw)
+    _chain_cs(q, cos_a, sin_a, xyz, qidx, qsign, tcp, Rw, pw, 5)
     # R6pre = R5 @ RotX(alpha_6); N = R6pre^T Rt
     ca = math.cos(geo[26])
     sa = math.sin(geo[26])
-    N = np.empty((3, 3))
     for j in range(3):
         # columns of R6pre: x = R5[:,0], y = R5[:,1] ca + R5[:,2] sa, z = -R5[:,1] sa + R5[:,2] ca
         e0 = Rw[4, 0, 0] * Rt[0, j] + Rw[4, 1, 0] * Rt[1, j] + Rw[4, 2, 0] * Rt[2, j]
@@ -327,14 +332,19 @@ def ik_batch(T, status, geo, alpha, xyz, qidx, qsign, tcp, ax_sign, ax_off, lo, 
     pt = np.empty(3)
     a = np.empty(6)
     prev = np.zeros(6)
+    qs = np.empty(6)
+    Ns = np.empty((3, 3))
+    cos_a = np.empty(alpha.shape[0])
+    sin_a = np.empty(alpha.shape[0])
+    _alpha_cos_sin(alpha, cos_a, sin_a)
     has_prev = False
     for i in range(n):
         for r in range(3):
             for c in range(3):
                 Rt[r, c] = T[i, r, c]
             pt[r] = T[i, r, 3]
-        ok, _ = ik_analytic(Rt, pt, geo, alpha, xyz, qidx, qsign, tcp, ax_sign, ax_off,
-                            status, Rw, pw, a)
+        ok, _ = ik_analytic(Rt, pt, geo, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign,
+                            ax_off, status, Rw, pw, a, qs, Ns)
         ok_out[i] = ok
         if not ok:
             for k in range(6):
@@ -383,8 +393,12 @@ def stock_overlap(stock_c, stock_h, R, fixed_c, fixed_h):
 def frame_origins_batch(q, alpha, xyz, qidx, qsign, tcp, R_out, p_out):
     """world rotation and origin of frames 1..8 and the TCP at model angles q (n, 6):
     R_out (n, 9, 3, 3), p_out (n, 9, 3) (``RobotModel.frame_poses``)."""
+    cos_a = np.empty(alpha.shape[0])
+    sin_a = np.empty(alpha.shape[0])
+    _alpha_cos_sin(alpha, cos_a, sin_a)
     for i in range(q.shape[0]):
-        _chain(q[i], alpha, xyz, qidx, qsign, tcp, R_out[i], p_out[i])
+        _chain_cs(q[i], cos_a, sin_a, xyz, qidx, qsign, tcp, R_out[i], p_out[i],
+                  alpha.shape[0])
 
 
 @njit(cache=True)
@@ -431,6 +445,15 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
     la = np.empty(3)
     lb = np.empty(3)
     wb = np.empty(6)
+    qs = np.empty(6)
+    Ns = np.empty((3, 3))
+    cos_a = np.empty(alpha.shape[0])
+    sin_a = np.empty(alpha.shape[0])
+    _alpha_cos_sin(alpha, cos_a, sin_a)
+    # radius of the ball about each box's centre that holds the box (the broad phase)
+    box_r = np.empty(B)
+    for j in range(B):
+        box_r[j] = math.sqrt(box_half[j, 0] ** 2 + box_half[j, 1] ** 2 + box_half[j, 2] ** 2)
     deg = 180.0 / math.pi
     has_prev = False
     for i in range(n):
@@ -442,8 +465,8 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
             kb[r] = (base_T_wp[r, 0] * axis_wp[i, 0] + base_T_wp[r, 1] * axis_wp[i, 1]
                      + base_T_wp[r, 2] * axis_wp[i, 2])
         tool_frame(pb, kb, spin, ref, Rt, pt)
-        ok, deficit = ik_analytic(Rt, pt, geo, alpha, xyz, qidx, qsign, tcp, ax_sign,
-                                  ax_off, status, Rw, pw, a)
+        ok, deficit = ik_analytic(Rt, pt, geo, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign,
+                                  ax_off, status, Rw, pw, a, qs, Ns)
         defl_out[i] = 0.0
         clr_out[i] = np.inf
         clr_cap[i] = -1
@@ -482,7 +505,7 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
         s = geo[1:7]
         wr = _dist_to_multiple(s[4] * q[4], math.pi)
         el = _dist_to_multiple(s[2] * q[2] - geo[25], math.pi)
-        _chain(q, alpha, xyz, qidx, qsign, tcp, Rw, pw)
+        _chain_cs(q, cos_a, sin_a, xyz, qidx, qsign, tcp, Rw, pw, alpha.shape[0])
         sh = math.sqrt(pw[6, 0] ** 2 + pw[6, 1] ** 2)
         wrist_out[i] = wr
         elbow_out[i] = el
@@ -514,8 +537,21 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
             half_len = 0.5 * math.sqrt((seg[k, 1, 0] - seg[k, 0, 0]) ** 2
                                        + (seg[k, 1, 1] - seg[k, 0, 1]) ** 2
                                        + (seg[k, 1, 2] - seg[k, 0, 2]) ** 2)
+            mx = 0.5 * (seg[k, 0, 0] + seg[k, 1, 0])
+            my = 0.5 * (seg[k, 0, 1] + seg[k, 1, 1])
+            mz = 0.5 * (seg[k, 0, 2] + seg[k, 1, 2])
             for j in range(B):
                 if group_mask[g, box_group[j]] == 0:
+                    continue
+                # cheapest broad phase, base frame: the segment lies within half_len of
+                # its midpoint, the box within box_r of its centre. It only skips pairs
+                # that the box-frame bounds below skip too: mathematically those are at
+                # least as large, and the 1e-6 mm margin covers their rounding (~1e-12
+                # mm at 3 m), so the pairs computed, and every output, stay the same
+                sphere = (math.sqrt((mx - box_center[j, 0]) ** 2 + (my - box_center[j, 1]) ** 2
+                                    + (mz - box_center[j, 2]) ** 2)
+                          - half_len - box_r[j] - cap_radius[k] - need)
+                if sphere >= 1e-6 and (exact_clearance == 0 or sphere >= worst + 1e-6):
                     continue
                 # box frame coordinates of both ends
                 for r in range(3):
@@ -571,3 +607,170 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
             defl_out[i] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         code_out[i] = code
         viol_out[i] = viol
+
+
+@njit(cache=True)
+def _pairwise_block(a, lo, n):
+    """numpy's pairwise sum of ``a[lo:lo + n]`` for n <= 128: fewer than 8 values summed
+    in order, else eight interleaved partial sums combined as a tree, the rest in order."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    stop = n - (n % 8)
+    while i < stop:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a, lo, n):
+    """``numpy.sum`` of ``a[lo:lo + n]`` bit for bit: numpy's pairwise summation (more
+    than 128 values split in two, the first part a multiple of 8 near half, each summed
+    so and the two added; :func:`_pairwise_block` below that). Iterative, with explicit
+    stacks (numba's cache does not load recursive functions reliably)."""
+    if n <= 128:
+        return _pairwise_block(a, lo, n)
+    t_lo = np.empty(200, np.int64)   # tasks: (start, count, 0 = sum it / 1 = add the two
+    t_n = np.empty(200, np.int64)    # values on top of the value stack)
+    t_op = np.empty(200, np.int64)
+    vals = np.empty(100)
+    nt = 1
+    nv = 0
+    t_lo[0] = lo
+    t_n[0] = n
+    t_op[0] = 0
+    while nt > 0:
+        nt -= 1
+        l_ = t_lo[nt]
+        m = t_n[nt]
+        if t_op[nt] == 1:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+        elif m <= 128:
+            vals[nv] = _pairwise_block(a, l_, m)
+            nv += 1
+        else:
+            m2 = m // 2
+            m2 -= m2 % 8
+            t_lo[nt] = l_          # add, after both halves
+            t_n[nt] = m
+            t_op[nt] = 1
+            t_lo[nt + 1] = l_ + m2  # the second half, summed after the first
+            t_n[nt + 1] = m - m2
+            t_op[nt + 1] = 0
+            t_lo[nt + 2] = l_
+            t_n[nt + 2] = m2
+            t_op[nt + 2] = 0
+            nt += 3
+    return vals[0]
+
+
+@njit(cache=True)
+def _np_maximum(a, b):
+    """``numpy.maximum`` of two floats (NaN propagates; a when equal)."""
+    return a if (a >= b or a != a) else b
+
+
+@njit(cache=True)
+def evaluate_placement(corners_world, ws_min, ws_max, stock_c_world, stock_h, fixed_c_world,
+                       fixed_h, stock_c_base, fixed_c_base, fixed_R, all_h,
+                       pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, world_T_wp, ref,
+                       spin, status, geo, alpha, xyz, qidx, qsign, tcp, stiffness, ax_sign,
+                       ax_off, lo, hi, limit_margin, wrist_margin, elbow_margin,
+                       shoulder_margin_mm, cap_frame, cap_local, cap_radius, cap_group,
+                       box_group, group_clearance, group_mask, exact_clearance,
+                       axes_out, code_out, viol_out, defl_out, clr_out, clr_cap, clr_box,
+                       limit_out, wrist_out, elbow_out, shoulder_out):
+    """One placement on a pose set, everything ``PlacementProblem.evaluate`` computes for
+    one status, in one call: the workspace excess of the stock's corners (world), the
+    stock's overlap with the fixed boxes (:func:`stock_overlap`), the per-pose outputs of
+    :func:`evaluate_poses` with the boxes (stock, then fixed; base frame) assembled here,
+    and the reductions. The caller passes the matrix products (the corners, the stock's
+    box centres in the world and the base frame, ``base_T_wp``) as numpy computes them,
+    and the sums here are numpy's (:func:`_pairwise_sum`), so the results are those of
+    the former numpy code bit for bit (tests/test_place_kernels.py).
+
+    Returns (workspace excess mm, overlap mm, index of the overlapped fixed box or -1,
+    graded violation, mean |dp| over the cutting poses, max |dp|): the mean and max are
+    0 without cutting poses and inf when a pose is unreachable."""
+    # workspace: sum over the corners of how far each lies outside the box, as
+    # np.sum(np.maximum(ws_min - c, 0)) + np.sum(np.maximum(c - ws_max, 0))
+    nc = corners_world.shape[0]
+    ex = np.empty(3 * nc)
+    for i in range(nc):
+        for j in range(3):
+            ex[3 * i + j] = _np_maximum(ws_min[j] - corners_world[i, j], 0.0)
+    ws = _pairwise_sum(ex, 0, 3 * nc)
+    for i in range(nc):
+        for j in range(3):
+            ex[3 * i + j] = _np_maximum(corners_world[i, j] - ws_max[j], 0.0)
+    ws = ws + _pairwise_sum(ex, 0, 3 * nc)
+    Rwp = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            Rwp[r, c] = world_T_wp[r, c]
+    ov, ov_j = stock_overlap(stock_c_world, stock_h, Rwp, fixed_c_world, fixed_h)
+    # the boxes in the base frame: the stock's (turned with the workpiece), then the fixed
+    S = stock_c_base.shape[0]
+    F = fixed_c_base.shape[0]
+    bc = np.empty((S + F, 3))
+    bR = np.empty((S + F, 3, 3))
+    for i in range(S + F):
+        for r in range(3):
+            bc[i, r] = stock_c_base[i, r] if i < S else fixed_c_base[i - S, r]
+            for c in range(3):
+                bR[i, r, c] = base_T_wp[r, c] if i < S else fixed_R[i - S, r, c]
+    evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, spin, status,
+                   geo, alpha, xyz, qidx, qsign, tcp, stiffness, ax_sign, ax_off, lo, hi,
+                   limit_margin, wrist_margin, elbow_margin, shoulder_margin_mm,
+                   cap_frame, cap_local, cap_radius, cap_group, bc, bR, all_h, box_group,
+                   group_clearance, group_mask, exact_clearance, axes_out, code_out,
+                   viol_out, defl_out, clr_out, clr_cap, clr_box, limit_out, wrist_out,
+                   elbow_out, shoulder_out)
+    n = pos_wp.shape[0]
+    viol = _pairwise_sum(viol_out, 0, n) / max(1, n) + ws / 10.0 + ov / 10.0
+    reach = True
+    n_cut = 0
+    for i in range(n):
+        if code_out[i] & CODE_UNREACHABLE:
+            reach = False
+        if cut[i] != 0:
+            n_cut += 1
+    if not reach:
+        return ws, ov, ov_j, viol, np.inf, np.inf
+    if n_cut == 0:
+        return ws, ov, ov_j, viol, 0.0, 0.0
+    d = np.empty(n_cut)
+    m = 0
+    fmax = -np.inf
+    for i in range(n):
+        if cut[i] != 0:
+            d[m] = defl_out[i]
+            m += 1
+            if defl_out[i] > fmax or defl_out[i] != defl_out[i]:
+                fmax = defl_out[i]  # numpy's max: NaN once a value is (it stays)
+    return ws, ov, ov_j, viol, _pairwise_sum(d, 0, n_cut) / n_cut, fmax
+

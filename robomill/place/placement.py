@@ -611,6 +611,21 @@ class PlacementProblem:
         if not options.optimise_tool_rotation:
             self.lo[4] = self.hi[4] = 0.0
         self.periodic = np.array([False, False, False, True, options.optimise_tool_rotation])
+        # the constant arguments of the kernel (evaluate_placement's order)
+        a = self._a
+        self._kernel_robot = (a["geo"], a["alpha"], a["xyz"], a["qidx"], a["qsign"], a["tcp"],
+                              a["stiffness"], a["ax_sign"], a["ax_off"], a["lo"], a["hi"])
+        self._kernel_capsules = (self._cap_frame, self._cap_local, self._cap_radius,
+                                 self._cap_group, self._box_group)
+        o = options
+        # the optimisation's poses are some mm apart: they keep a band beyond the required
+        # margins so that the poses between them (the fine check's) keep the margins too;
+        # [exact] -> (limit, wrist, elbow, shoulder margins, group clearances)
+        self._kernel_margins = {
+            exact: (math.radians(o.limit_margin_deg + bd), math.radians(o.wrist_margin_deg + bd),
+                    math.radians(o.elbow_margin_deg + bd), float(o.shoulder_margin_mm + bm),
+                    self._group_clearance + bm)
+            for exact, bd, bm in ((False, o.band_deg, o.band_mm), (True, 0.0, 0.0))}
 
     # geometry ---------------------------------------------------------------------------
     def _to_base(self, p_world: np.ndarray) -> np.ndarray:
@@ -671,6 +686,33 @@ class PlacementProblem:
         return c, Rs, self._all_h
 
     # evaluation -------------------------------------------------------------------------
+    def _placement_args(self, v: np.ndarray, status: int, P: PoseSet, exact: bool) -> tuple:
+        """The arguments of ``_k.evaluate_placement`` (without its outputs). The matrix
+        products are numpy's, as the former per-evaluation code computed them
+        (``stock_corners_world``, ``stock_overlap_mm``, ``_boxes``), so the kernel's results
+        are theirs bit for bit."""
+        T = self.world_T_workpiece(v)
+        base_T_wp = self.base_T_world @ T
+        R, t = T[:3, :3].T, T[:3, 3]
+        bR, bt = base_T_wp[:3, :3].T, base_T_wp[:3, 3]
+        m = self._kernel_margins[bool(exact)]
+        return (self._corners_wp @ R + t, self._ws_min, self._ws_max,
+                self._stock_c_wp @ R + t, self._stock_h, self._fixed_c_world, self._fixed_h,
+                self._stock_c_wp @ bR + bt, self._fixed_c, self._fixed_R, self._all_h,
+                P.position_mm, P.tool_axis, P.wrench_wp, P.cut, P.max_step_rad, base_T_wp,
+                T, self._ref, float(v[4]), int(status), *self._kernel_robot, *m[:4],
+                *self._kernel_capsules, m[4], self._group_mask, 1 if exact else 0)
+
+    def objective_violation(self, v: np.ndarray, status: int,
+                            poses: PoseSet | None = None, *, exact: bool = False
+                            ) -> tuple[float, float]:
+        """(``objective_mm``, ``violation``) of :meth:`evaluate` with one status, without
+        the per-pose details (the annealing's energy; the same numbers)."""
+        P = self.poses if poses is None else poses
+        r = _k.evaluate_placement(*self._placement_args(
+            np.asarray(v, dtype=np.float64), status, P, exact), *_pose_outputs(len(P)))
+        return r[4], r[3]
+
     def evaluate_poses(self, v: np.ndarray, status: int, poses: PoseSet | None = None,
                        *, exact: bool = False, T: np.ndarray | None = None) -> PoseEvaluation:
         P = self.poses if poses is None else poses
@@ -710,25 +752,20 @@ class PlacementProblem:
         (feasible first, then the smaller objective, then the smaller violation).
 
         ``exact``: the final check's evaluation (exact smallest clearances, the required
-        margins); otherwise the optimisation's (margins widened by the bands)."""
+        margins); otherwise the optimisation's (margins widened by the bands).
+
+        The objective is the mean |dp| over the cutting poses (0 without any, inf when a
+        pose is unreachable); the violation the mean graded violation of the poses plus a
+        tenth of the workspace excess and of the stock's overlap with the fixed boxes
+        (``_k.evaluate_placement`` computes all of it in one call)."""
         v = np.asarray(v, dtype=np.float64)
         P = self.poses if poses is None else poses
-        T = self.world_T_workpiece(v)
-        ws = self.workspace_excess_mm(v, T)
-        ov, _ = self.stock_overlap_mm(v, T)
         best: Evaluation | None = None
         for st in ((status,) if status is not None else self.options.statuses):
-            pe = self.evaluate_poses(v, st, P, exact=exact, T=T)
-            viol = float(pe.violation.sum()) / max(1, len(P)) + ws / 10.0 + ov / 10.0
-            cut = P.cut != 0
-            reach = not np.any(pe.code & _k.CODE_UNREACHABLE)
-            if cut.any() and reach:
-                f = float(pe.deflection_mm[cut].mean())
-                fmax = float(pe.deflection_mm[cut].max())
-            elif reach:
-                f, fmax = 0.0, 0.0
-            else:
-                f, fmax = math.inf, math.inf
+            out = _pose_outputs(len(P))
+            ws, ov, _, viol, f, fmax = _k.evaluate_placement(
+                *self._placement_args(v, st, P, exact), *out)
+            pe = PoseEvaluation(int(st), *out)
             e = Evaluation(v.copy(), int(st), f, fmax, viol, ws, ov, pe)
             if best is None or _better(e, best):
                 best = e
@@ -738,6 +775,13 @@ class PlacementProblem:
     def energy(self, v: np.ndarray) -> tuple[float, float]:
         e = self.evaluate(v)
         return e.objective_mm, e.violation
+
+
+def _pose_outputs(n: int) -> tuple[np.ndarray, ...]:
+    """The per-pose output arrays of ``_k.evaluate_placement`` (PoseEvaluation's order)."""
+    return (np.empty((n, 6)), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n),
+            np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n),
+            np.empty(n), np.empty(n))
 
 
 def _better(a: Evaluation, b: Evaluation) -> bool:
@@ -1095,8 +1139,7 @@ def solve(problem: PlacementProblem, *, progress: Callable[[int, int], None] | N
             done[0] += 1
             if progress is not None and done[0] % 100 == 0:
                 progress(min(done[0], total), total)
-            e = p.evaluate(v, st)
-            return e.objective_mm, e.violation
+            return p.objective_violation(v, st)
 
         r = anneal(energy, lo, hi, periodic=p.periodic, seed=o.seed * n_st + i,
                    starts=n_i, iterations=o.iterations, initial=[v0], polish=o.polish)
@@ -1141,8 +1184,7 @@ def solve(problem: PlacementProblem, *, progress: Callable[[int, int], None] | N
             st = start_status[s.start]
 
             def energy2(v: np.ndarray, st: int = st) -> tuple[float, float]:
-                e = p_opt.evaluate(v, st)
-                return e.objective_mm, e.violation
+                return p_opt.objective_violation(v, st)
 
             r = compass(energy2, np.array(s.v), lo, hi, periodic=p.periodic,
                         budget=max(o.polish, 100), start=s.start)

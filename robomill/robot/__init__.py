@@ -11,7 +11,9 @@ from robomill._lazy import lazy_exports
 _EXPORTS = {
     "design_matrix":          "identify",
     "StiffnessMeasurements":  "identify",
+    "_alpha_cos_sin":         "_kernels",
     "_chain":                 "_kernels",
+    "_chain_cs":              "_kernels",
     "_elastic_columns":       "_kernels",
     "elastic_modes":          "dynamics",
     "frf_csv_text":           "dynamics",

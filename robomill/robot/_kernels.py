@@ -26,12 +26,32 @@ _NF = 8
 def _chain(q, alpha, xyz, qidx, qsign, tcp, R, p):
     """World rotation R[i] (3x3) and origin p[i] of frame i+1 (i = 0..7, after RotZ(theta))
     and of the TCP (i = 8), written into R (9, 3, 3) and p (9, 3)."""
+    cos_a = np.empty(_NF)
+    sin_a = np.empty(_NF)
+    _alpha_cos_sin(alpha, cos_a, sin_a)
+    _chain_cs(q, cos_a, sin_a, xyz, qidx, qsign, tcp, R, p, _NF)
+
+
+@njit(cache=True)
+def _alpha_cos_sin(alpha, cos_a, sin_a):
+    """cos and sin of the frames' alpha (the constant part of :func:`_chain`), for callers
+    that evaluate many poses of one robot (:func:`_chain_cs`)."""
+    for i in range(_NF):
+        cos_a[i] = math.cos(alpha[i])
+        sin_a[i] = math.sin(alpha[i])
+
+
+@njit(cache=True)
+def _chain_cs(q, cos_a, sin_a, xyz, qidx, qsign, tcp, R, p, n_frames):
+    """:func:`_chain` with cos and sin of alpha given (:func:`_alpha_cos_sin`; the same
+    numbers, so the same results bit for bit), of the first ``n_frames`` frames only: with
+    ``n_frames`` < 8 the later frames and the TCP are not written."""
     r00 = 1.0; r01 = 0.0; r02 = 0.0
     r10 = 0.0; r11 = 1.0; r12 = 0.0
     r20 = 0.0; r21 = 0.0; r22 = 1.0
     px = 0.0; py = 0.0; pz = 0.0
-    for i in range(_NF):
-        ca = math.cos(alpha[i]); sa = math.sin(alpha[i])
+    for i in range(n_frames):
+        ca = cos_a[i]; sa = sin_a[i]
         # B = R @ RotX(alpha): columns x, y*ca + z*sa, -y*sa + z*ca
         b00 = r00; b01 = r01 * ca + r02 * sa; b02 = -r01 * sa + r02 * ca
         b10 = r10; b11 = r11 * ca + r12 * sa; b12 = -r11 * sa + r12 * ca
@@ -52,6 +72,8 @@ def _chain(q, alpha, xyz, qidx, qsign, tcp, R, p):
         R[i, 1, 0] = r10; R[i, 1, 1] = r11; R[i, 1, 2] = r12
         R[i, 2, 0] = r20; R[i, 2, 1] = r21; R[i, 2, 2] = r22
         p[i, 0] = px; p[i, 1] = py; p[i, 2] = pz
+    if n_frames < _NF:
+        return
     tx = tcp[0]; ty = tcp[1]; tz = tcp[2]
     for a in range(3):
         for b in range(3):
@@ -84,8 +106,11 @@ def batch_fk(q, alpha, xyz, qidx, qsign, tcp, out):
     """out[n] = world_T_tool (4x4) at q[n]."""
     R = np.empty((_NF + 1, 3, 3))
     p = np.empty((_NF + 1, 3))
+    cos_a = np.empty(_NF)
+    sin_a = np.empty(_NF)
+    _alpha_cos_sin(alpha, cos_a, sin_a)
     for n in range(q.shape[0]):
-        _chain(q[n], alpha, xyz, qidx, qsign, tcp, R, p)
+        _chain_cs(q[n], cos_a, sin_a, xyz, qidx, qsign, tcp, R, p, _NF)
         for a in range(3):
             for b in range(3):
                 out[n, a, b] = R[_NF, a, b]
@@ -99,8 +124,11 @@ def batch_elastic_jacobian(q, alpha, xyz, qidx, qsign, tcp, out):
     """out[n] = J_e (6x24) at q[n]."""
     R = np.empty((_NF + 1, 3, 3))
     p = np.empty((_NF + 1, 3))
+    cos_a = np.empty(_NF)
+    sin_a = np.empty(_NF)
+    _alpha_cos_sin(alpha, cos_a, sin_a)
     for n in range(q.shape[0]):
-        _chain(q[n], alpha, xyz, qidx, qsign, tcp, R, p)
+        _chain_cs(q[n], cos_a, sin_a, xyz, qidx, qsign, tcp, R, p, _NF)
         _elastic_columns(R, p, out[n])
 
 
@@ -120,9 +148,12 @@ def batch_compliance(q, alpha, xyz, qidx, qsign, tcp, stiffness, out):
     """out[n] = J_e K^-1 J_e^T (6x6) at q[n]."""
     R = np.empty((_NF + 1, 3, 3))
     p = np.empty((_NF + 1, 3))
+    cos_a = np.empty(_NF)
+    sin_a = np.empty(_NF)
+    _alpha_cos_sin(alpha, cos_a, sin_a)
     J = np.empty((6, 3 * _NF))
     for n in range(q.shape[0]):
-        _chain(q[n], alpha, xyz, qidx, qsign, tcp, R, p)
+        _chain_cs(q[n], cos_a, sin_a, xyz, qidx, qsign, tcp, R, p, _NF)
         _elastic_columns(R, p, J)
         _compliance_one(J, stiffness, out[n])
 
@@ -132,9 +163,12 @@ def batch_deflection(q, alpha, xyz, qidx, qsign, tcp, stiffness, wrench, out):
     """out[n] = C(q[n]) @ wrench[n], as J_e (K^-1 (J_e^T w)) without forming C."""
     R = np.empty((_NF + 1, 3, 3))
     p = np.empty((_NF + 1, 3))
+    cos_a = np.empty(_NF)
+    sin_a = np.empty(_NF)
+    _alpha_cos_sin(alpha, cos_a, sin_a)
     J = np.empty((6, 3 * _NF))
     for n in range(q.shape[0]):
-        _chain(q[n], alpha, xyz, qidx, qsign, tcp, R, p)
+        _chain_cs(q[n], cos_a, sin_a, xyz, qidx, qsign, tcp, R, p, _NF)
         _elastic_columns(R, p, J)
         for a in range(6):
             out[n, a] = 0.0
