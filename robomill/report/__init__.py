@@ -9,6 +9,8 @@ from robomill._lazy import lazy_exports
 # name -> the module of this package that defines it
 _EXPORTS = {
     "build_report": "report",
+    "margin_figure": "_figures",
+    "png_bytes": "_figures",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -5,6 +5,13 @@ Figures are drawn with matplotlib's object API (``Figure`` with the Agg canvas, 
 state), so drawing is independent of the caller's backend and of other figures. The PNGs
 carry no ``Software`` metadata, so the same data gives the same bytes.
 Units: mm, N, s, deg on the axes (every axis label says which).
+
+Layout: fixed margins in inches (:func:`margin_figure`) rather than matplotlib's
+constrained layout, which measured every tick label of every axes twice per figure and was
+about half of the report's drawing time (issue 15). The margins hold the widest tick labels
+these figures draw (up to 7 characters at 10 pt, 0.85 in with the axis label); legends
+outside the axes are measured (:func:`legend_below`, :func:`legends_right`) and the axes
+moved to make room for them.
 """
 
 from __future__ import annotations
@@ -22,15 +29,67 @@ _KIND_FEED = 2
 _AXES = "xyz"
 
 
-def _figure(width_in: float, height_in: float):
+def margin_figure(width_in: float, height_in: float, *, left: float = 0.85,
+                  right: float = 0.2, bottom: float = 0.6, top: float = 0.35,
+                  wspace: float = 0.2, hspace: float = 0.2, dpi: float = 100):
+    """A figure on the Agg canvas whose subplots keep fixed margins: ``left`` .. ``top`` in
+    inches from the figure's edges (the defaults hold 10 pt tick labels of up to 7
+    characters plus the axis label on the left, tick labels and the x label below, a title
+    above); ``wspace``, ``hspace`` as matplotlib's (fractions of the mean axes width and
+    height)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    return Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
+    fig = Figure(figsize=(width_in, height_in), dpi=dpi)
+    FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=left / width_in, right=1.0 - right / width_in,
+                        bottom=bottom / height_in, top=1.0 - top / height_in,
+                        wspace=wspace, hspace=hspace)
+    return fig
 
 
-def _png(fig) -> bytes:
+_figure = margin_figure
+
+
+def _legend_inches(fig, legend) -> tuple[float, float]:
+    """Width and height (in) of a legend as it will be drawn (its text measured only)."""
+    bb = legend.get_window_extent(fig.canvas.get_renderer())
+    return bb.width / fig.dpi, bb.height / fig.dpi
+
+
+def legend_below(fig, *, ncol: int, fontsize: float, bottom: float = 0.6,
+                 gap: float = 0.05) -> None:
+    """The figure's legend (the labelled artists of every axes) centred along the bottom
+    edge, the subplots raised so that ``bottom`` inches (tick labels, x label) stay free
+    above it."""
+    leg = fig.legend(loc="lower center", bbox_to_anchor=(0.5, gap / fig.get_figheight()),
+                     ncol=ncol, fontsize=fontsize)
+    _, h = _legend_inches(fig, leg)
+    fig.subplots_adjust(bottom=(gap + h + bottom) / fig.get_figheight())
+
+
+def legends_right(fig, legends, *, pad: float = 0.15) -> None:
+    """Make room on the right for legends placed just outside their axes (anchored at
+    x = 1.01 of the axes): the subplots' right edge moves left by the widest one."""
+    w = max(_legend_inches(fig, leg)[0] for leg in legends)
+    fig.subplots_adjust(right=1.0 - (w + pad + 0.01 * fig.get_figwidth()) / fig.get_figwidth())
+
+
+PNG_COMPRESS_LEVEL = 3
+"""zlib level of the PNGs: half the encoding time of PIL's default 6 for about 9 % more
+bytes (measured on the report's figures, docs/performance.md)."""
+
+
+def png_bytes(fig) -> bytes:
+    """The figure as PNG bytes, without the ``Software`` metadata (deterministic). Titles
+    set with ``y=1.0`` (as every figure here does) skip matplotlib's search for the top
+    tick labels when drawing."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
+    fig.savefig(buf, format="png", metadata={"Software": None},
+                pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     return buf.getvalue()
+
+
+_png = png_bytes
 
 
 def box_corners(lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
@@ -115,7 +174,7 @@ def toolpath_figure(tcp_mm: np.ndarray, kind: np.ndarray,
                     stock_boxes: Sequence[tuple[Sequence[float], Sequence[float]]],
                     stock_is_bbox: bool) -> bytes:
     """Toolpath and stock in the workpiece frame: top (X-Y), front (X-Z), side (Y-Z)."""
-    fig = _figure(12.0, 4.6)
+    fig = _figure(12.0, 4.6, wspace=0.3)
     axs = fig.subplots(1, 3)
     views = ((0, 1, "top view (X-Y)"), (0, 2, "front view (X-Z)"), (1, 2, "side view (Y-Z)"))
     stock_label = "stock (bounding box)" if stock_is_bbox else "stock boxes"
@@ -132,10 +191,10 @@ def toolpath_figure(tcp_mm: np.ndarray, kind: np.ndarray,
                     label="first cut" if n == 0 else None)
         ax.set_xlabel(f"{_AXES[i]} (mm, workpiece)")
         ax.set_ylabel(f"{_AXES[j]} (mm, workpiece)")
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title, fontsize=10, y=1.0)
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
-    fig.legend(loc="outside lower center", ncol=4, fontsize=8)
+    legend_below(fig, ncol=4, fontsize=8)
     return _png(fig)
 
 
@@ -161,7 +220,7 @@ def robot_cell_figure(chains_world: Sequence[np.ndarray], pose_labels: Sequence[
     around the stock (``closeup_half_mm`` beyond its extent). ``capsules_world``: the
     collision envelope (segment ends in the world, radius mm) of one pose, drawn shaded."""
     import matplotlib
-    fig = _figure(12.0, 11.0)
+    fig = _figure(12.0, 11.0, wspace=0.18, hspace=0.22)
     axs = fig.subplots(2, 2)
     colors = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.85, max(len(chains_world), 1)))
     if stock_world:
@@ -206,7 +265,7 @@ def robot_cell_figure(chains_world: Sequence[np.ndarray], pose_labels: Sequence[
         ax.plot([0.0], [0.0], "ks", ms=6, label="robot base (world origin)" if n == 0 else None)
         ax.set_xlabel(f"{_AXES[i]} (mm, world)")
         ax.set_ylabel(f"{_AXES[j]} (mm, world)")
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title, fontsize=10, y=1.0)
         if close:
             ax.set_xlim(lo[i], hi[i])
             ax.set_ylim(lo[j], hi[j])
@@ -214,7 +273,7 @@ def robot_cell_figure(chains_world: Sequence[np.ndarray], pose_labels: Sequence[
         else:
             ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
-    fig.legend(loc="outside lower center", ncol=4, fontsize=8)
+    legend_below(fig, ncol=4, fontsize=8)
     return _png(fig)
 
 
@@ -226,7 +285,7 @@ def _num(v) -> float:
 def placement_figure(placement: dict, cell: dict) -> bytes:
     """Without placement.png: the stock centre of each annealing start (start and result),
     the default and the chosen placement over the table and the workspace box (top view)."""
-    fig = _figure(7.5, 6.0)
+    fig = _figure(7.5, 6.0, top=0.2)
     ax = fig.subplots()
     for key, col, edge, ls, lab in (("table", "burlywood", "saddlebrown", "-", "table"),
                                     ("workspace", "none", "tab:green", ":", "workspace box")):
@@ -265,7 +324,7 @@ def lobes_figure(lobes: Sequence[dict], spindle_rpm: float, ap_max_mm: float,
     and pose that design evaluated, with the chosen speed and depth bound and the
     programmed depths of the moves (design's stability reserve)."""
     import matplotlib
-    fig = _figure(9.0, 4.8)
+    fig = _figure(9.0, 4.8, top=0.2)
     ax = fig.subplots()
     colors = matplotlib.colormaps["tab10"].colors
     n = 0
@@ -323,7 +382,7 @@ def forces_figure(time_s: np.ndarray, force_N: np.ndarray, sample_time_s: np.nda
     (R, 2), minimum (R, 3), maximum (R, 3), peak |F| (R,)) per revolution for the top plot
     (None: the top plot draws ``force_N``)."""
     fig = _figure(12.0, 7.5)
-    gs = fig.add_gridspec(2, 2, height_ratios=(1.1, 1.0))
+    gs = fig.add_gridspec(2, 2, height_ratios=(1.1, 1.0), hspace=0.36, wspace=0.18)
     top = fig.add_subplot(gs[0, :])
     mag = np.linalg.norm(force_N, axis=1)
     cols = ("tab:blue", "tab:orange", "tab:green")
@@ -354,7 +413,7 @@ def forces_figure(time_s: np.ndarray, force_N: np.ndarray, sample_time_s: np.nda
                  label="|mean F| per sample")
     top.set_xlabel("time (s)")
     top.set_ylabel("force on the tool (N, workpiece axes)")
-    top.set_title("whole program", fontsize=10)
+    top.set_title("whole program", fontsize=10, y=1.0)
     top.grid(alpha=0.3)
     leg = top.legend(fontsize=8, ncol=5, loc="upper right")
     for h in leg.get_lines():
@@ -371,7 +430,7 @@ def forces_figure(time_s: np.ndarray, force_N: np.ndarray, sample_time_s: np.nda
             ax.set_xlabel("time (s)")
             ax.set_ylabel("force (N)")
             ax.set_title(f"{title} of the first engagement ({'t' if n == 0 else 't'} = "
-                         f"{t0 if n == 0 else t1:.3f} s)", fontsize=10)
+                         f"{t0 if n == 0 else t1:.3f} s)", fontsize=10, y=1.0)
             ax.grid(alpha=0.3)
     return _png(fig)
 
@@ -388,7 +447,7 @@ def deflection_figure(s_mm: np.ndarray, kind: np.ndarray, deflection_mm: np.ndar
     """Top: the TCP deflection before compensation along the path (components, workpiece
     axes, and magnitude). Bottom: its magnitude beside the residual after compensation, on
     a log scale (the residual is orders of magnitude smaller)."""
-    fig = _figure(12.0, 7.0)
+    fig = _figure(12.0, 7.0, hspace=0.16)
     a1, a2 = fig.subplots(2, 1, sharex=True)
     _shade_rapids(a1, s_mm, kind)
     for k, col in enumerate(("tab:blue", "tab:orange", "tab:green")):
@@ -396,7 +455,7 @@ def deflection_figure(s_mm: np.ndarray, kind: np.ndarray, deflection_mm: np.ndar
     mag = np.linalg.norm(deflection_mm, axis=1)
     a1.plot(s_mm, mag, lw=1.2, color="k", label="|d|")
     a1.set_ylabel("deflection before (mm)")
-    a1.set_title("before compensation: TCP deflection, workpiece axes", fontsize=10)
+    a1.set_title("before compensation: TCP deflection, workpiece axes", fontsize=10, y=1.0)
     a1.grid(alpha=0.3)
     a1.legend(fontsize=8, ncol=5, loc="upper right")
     _shade_rapids(a2, s_mm, kind)
@@ -409,7 +468,7 @@ def deflection_figure(s_mm: np.ndarray, kind: np.ndarray, deflection_mm: np.ndar
     a2.set_xlabel("path length s (mm)")
     a2.set_ylabel("TCP error (mm, log)")
     a2.set_title(f"after compensation: predicted residual (values below {floor:g} mm drawn "
-                 "at the floor)", fontsize=10)
+                 "at the floor)", fontsize=10, y=1.0)
     a2.grid(alpha=0.3, which="both")
     a2.legend(fontsize=8, loc="lower right")
     return _png(fig)
@@ -420,7 +479,7 @@ def joints_figure(s_mm: np.ndarray, kind: np.ndarray, axes_deg: np.ndarray,
                   required_margin_deg: float | None) -> bytes:
     """Axis angles A1..A6 along the path and each axis' distance to its nearer limit."""
     import matplotlib
-    fig = _figure(12.0, 7.0)
+    fig = _figure(12.0, 7.0, hspace=0.08)
     a1, a2 = fig.subplots(2, 1, sharex=True)
     colors = matplotlib.colormaps["tab10"].colors
     _shade_rapids(a1, s_mm, kind)
@@ -433,15 +492,16 @@ def joints_figure(s_mm: np.ndarray, kind: np.ndarray, axes_deg: np.ndarray,
         a2.axhline(required_margin_deg, color="tab:red", ls="--", lw=0.9,
                    label=f"required margin {required_margin_deg:g} deg")
     a1.set_ylabel("axis angle (deg)")
-    a1.set_title("KUKA axis angles of the compensated program (legend: limits)", fontsize=10)
+    a1.set_title("KUKA axis angles of the compensated program (legend: limits)", fontsize=10, y=1.0)
     a1.grid(alpha=0.3)
-    a1.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    leg1 = a1.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     a2.set_xlabel("path length s (mm)")
     a2.set_ylabel("margin to the nearer limit (deg)")
     lowest = float(np.min(margin_deg)) if margin_deg.size else 0.0
     a2.set_ylim(bottom=min(0.0, lowest - 1.0))
     a2.grid(alpha=0.3)
-    a2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    leg2 = a2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    legends_right(fig, (leg1, leg2))
     return _png(fig)
 
 
@@ -450,7 +510,7 @@ def model_error_figure(curve: Sequence[dict]) -> bytes:
     ``model_error_curve``): per cut, the median max error without and with compensation
     (left) and the median gain (right) at each level."""
     import matplotlib
-    fig = _figure(9.0, 3.8)
+    fig = _figure(9.0, 3.8, left=0.75, top=0.15, wspace=0.3)
     ax, bx = fig.subplots(1, 2)
     colors = matplotlib.colormaps["tab10"].colors
     levels = [float(r["level"]) for r in curve]
