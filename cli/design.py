@@ -3,7 +3,6 @@ stiffness and the stability lobes along the placed toolpath."""
 
 from __future__ import annotations
 
-import io
 import math
 from pathlib import Path
 
@@ -18,10 +17,9 @@ DESIGN_VERSION = 1
 
 
 def _lobes_png(result) -> bytes:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=100)
+    from robomill.report import margin_figure, png_bytes
+    fig = margin_figure(8.0, 4.5, left=0.75, right=0.25, top=0.4, bottom=0.55)
+    ax = fig.subplots()
     for c in result.cases:
         for k, lb in enumerate(c.lobes):
             a = np.where(np.isfinite(lb.a_lim_mm), lb.a_lim_mm, np.nan)
@@ -32,13 +30,10 @@ def _lobes_png(result) -> bytes:
                label=f"b_cr,min = {result.b_cr_min_mm:.2f} mm")
     ax.set_xlabel("spindle speed (1/min)")
     ax.set_ylabel("critical axial depth (mm)")
-    ax.set_title("stability lobes by feed direction and pose")
+    ax.set_title("stability lobes by feed direction and pose", y=1.0)
     ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.3)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
 
 
 @click.command("design", epilog=EXIT_CODES_HELP)

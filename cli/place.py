@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import math
 import time
 from collections.abc import Callable
@@ -17,21 +16,23 @@ from .common import EXIT_CODES_HELP, get_ctx, handle_errors, json_option, print_
 
 
 def _plot_png(problem, result, grid: int) -> bytes:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.patches import Patch
 
     from robomill.place import objective_map
+    from robomill.report import legend_below, margin_figure, png_bytes
 
     m = objective_map(problem, result.v, result.status, grid, grid)
     x, y, f = m["x_mm"], m["y_mm"], m["mean_deflection_mm"]
-    fig, ax = plt.subplots(figsize=(7.0, 7.0), dpi=110, layout="constrained")
+    # fixed margins (robomill.report.margin_figure): the colorbar's labels on the right,
+    # the legend below (measured), a two-line-wide title above
+    fig = margin_figure(7.0, 7.0, dpi=110, left=0.85, right=1.0, top=0.4)
+    ax = fig.subplots()
     feas = np.where(m["unreachable"] | m["infeasible"], np.nan, f)
     dx, dy = (x[1] - x[0]) / 2 if len(x) > 1 else 1, (y[1] - y[0]) / 2 if len(y) > 1 else 1
     ext = (x[0] - dx, x[-1] + dx, y[0] - dy, y[-1] + dy)
     im = ax.imshow(feas, origin="lower", extent=ext, aspect="equal", cmap="viridis")
-    fig.colorbar(im, ax=ax, label="mean |dp| (mm)")
+    fig.colorbar(im, ax=ax, label="mean |dp| (mm)", fraction=0.05, pad=0.03)
     over = np.zeros(f.shape + (4,))
     over[m["unreachable"]] = (0.35, 0.35, 0.35, 1.0)
     over[m["infeasible"]] = (0.85, 0.55, 0.55, 1.0)
@@ -43,22 +44,17 @@ def _plot_png(problem, result, grid: int) -> bytes:
     lab = (f"default x, y (at its own z, gamma: {result.default.objective_mm:.3f} mm)"
            if math.isfinite(result.default.objective_mm) else "default (unreachable)")
     ax.plot([d[0]], [d[1]], marker="o", ms=9, color="#ff8c00", mec="#000000", label=lab)
-    from matplotlib.patches import Patch
     handles, _ = ax.get_legend_handles_labels()
     handles += [Patch(color=(0.35, 0.35, 0.35), label="unreachable"),
                 Patch(color=(0.85, 0.55, 0.55), label="infeasible (limits, singularity, "
                                                       "collision, workspace)")]
-    ax.legend(handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12),
-              ncol=2)
     ax.set_xlabel("stock centre x (mm, world)")
     ax.set_ylabel("stock centre y (mm, world)")
     ax.set_title(f"objective at z = {ch[2]:.0f} mm, gamma = {math.degrees(ch[3]):.1f} deg, "
                  f"tool rotation = {math.degrees(ch[4]):.1f} deg, status {result.status}",
-                 fontsize=9)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+                 fontsize=9, y=1.0)
+    legend_below(fig, ncol=2, fontsize=7, handles=handles)
+    return png_bytes(fig)
 
 
 VOXELS_PER_DIAMETER = 250.0

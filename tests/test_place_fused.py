@@ -143,3 +143,24 @@ def test_the_broad_phase_keeps_every_violation(problem):
             assert _same(a.poses.clearance_mm[short], b.poses.clearance_mm[short])
             assert _same(a.poses.clearance_capsule[short], b.poses.clearance_capsule[short])
     assert n_coll > 20
+
+
+def test_objective_map_marks_what_evaluate_finds(problem):
+    """The map (placement.png) from the annealing's energy: unreachable where a pose is out
+    of reach, infeasible where anything else is violated, the objective where finite, as
+    the full evaluation of every cell says."""
+    p = problem
+    d = p.v_from_default()
+    m = pl.objective_map(p, d, 2, 7, 6)
+    n = {"unreach": 0, "infeas": 0, "ok": 0}
+    for j, y in enumerate(m["y_mm"]):
+        for i, x in enumerate(m["x_mm"]):
+            e = p.evaluate(np.array([x, y, d[2], d[3], d[4]]), 2)
+            unreach = bool(np.any(e.poses.code & K.CODE_UNREACHABLE))
+            assert m["unreachable"][j, i] == unreach
+            assert m["infeasible"][j, i] == (not unreach and not e.feasible)
+            f = m["mean_deflection_mm"][j, i]
+            assert (_same(f, e.objective_mm) if math.isfinite(e.objective_mm)
+                    else math.isnan(f))
+            n["unreach" if unreach else "infeas" if not e.feasible else "ok"] += 1
+    assert n["ok"] > 0 and n["infeas"] + n["unreach"] > 0, n

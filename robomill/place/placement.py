@@ -1243,14 +1243,14 @@ def objective_map(p: PlacementProblem, v: np.ndarray, status: int, nx: int = 40,
     infeas = np.zeros((ny, nx), bool)
     for j, y in enumerate(ys):
         for i, x in enumerate(xs):
-            w = np.array([x, y, v[2], v[3], v[4]])
-            e = p.evaluate(w, status)
-            if np.any(e.poses.code & _k.CODE_UNREACHABLE):
+            # the objective is inf exactly where a pose is unreachable (evaluate)
+            obj, viol = p.objective_violation(np.array([x, y, v[2], v[3], v[4]]), status)
+            if math.isinf(obj):
                 unreach[j, i] = True
-            elif not e.feasible:
+            elif viol != 0.0:
                 infeas[j, i] = True
-            if math.isfinite(e.objective_mm):
-                f[j, i] = e.objective_mm
+            if math.isfinite(obj):
+                f[j, i] = obj
     return {"x_mm": xs, "y_mm": ys, "mean_deflection_mm": f, "unreachable": unreach,
             "infeasible": infeas}
 

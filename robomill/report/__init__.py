@@ -9,6 +9,7 @@ from robomill._lazy import lazy_exports
 # name -> the module of this package that defines it
 _EXPORTS = {
     "build_report": "report",
+    "legend_below": "_figures",
     "margin_figure": "_figures",
     "png_bytes": "_figures",
 }

@@ -57,12 +57,13 @@ def _legend_inches(fig, legend) -> tuple[float, float]:
 
 
 def legend_below(fig, *, ncol: int, fontsize: float, bottom: float = 0.6,
-                 gap: float = 0.05) -> None:
-    """The figure's legend (the labelled artists of every axes) centred along the bottom
-    edge, the subplots raised so that ``bottom`` inches (tick labels, x label) stay free
-    above it."""
+                 gap: float = 0.05, handles: list | None = None) -> None:
+    """The figure's legend (``handles``, or the labelled artists of every axes) centred
+    along the bottom edge, the subplots raised so that ``bottom`` inches (tick labels, x
+    label) stay free above it."""
+    extra = {} if handles is None else {"handles": handles}
     leg = fig.legend(loc="lower center", bbox_to_anchor=(0.5, gap / fig.get_figheight()),
-                     ncol=ncol, fontsize=fontsize)
+                     ncol=ncol, fontsize=fontsize, **extra)
     _, h = _legend_inches(fig, leg)
     fig.subplots_adjust(bottom=(gap + h + bottom) / fig.get_figheight())
 
