@@ -79,10 +79,16 @@ def segment_box_distance(a, b, h):
     between the (at most 6) parameters where a coordinate crosses a face; the minimum is
     that of the interval minima, each in closed form. (``robomill.cell.collision`` searches the
     same convex function by golden sections; tests compare the two.)"""
+    return _segment_box_distance(a, b, h, np.empty(8))
+
+
+@njit(cache=True)
+def _segment_box_distance(a, b, h, ts):
+    """:func:`segment_box_distance` with its scratch ``ts`` (8,) given (no allocation in
+    the evaluation's inner loop)."""
     d0 = b[0] - a[0]
     d1 = b[1] - a[1]
     d2 = b[2] - a[2]
-    ts = np.empty(8)
     m = 0
     ts[m] = 0.0
     m += 1
@@ -447,6 +453,7 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
     wb = np.empty(6)
     qs = np.empty(6)
     Ns = np.empty((3, 3))
+    ts8 = np.empty(8)
     cos_a = np.empty(alpha.shape[0])
     sin_a = np.empty(alpha.shape[0])
     _alpha_cos_sin(alpha, cos_a, sin_a)
@@ -575,7 +582,7 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
                 lower = max(dmid - half_len, math.sqrt(g2)) - cap_radius[k] - need
                 if lower >= 0.0 and (exact_clearance == 0 or lower >= worst):
                     continue
-                d = segment_box_distance(la, lb, box_half[j]) - cap_radius[k] - need
+                d = _segment_box_distance(la, lb, box_half[j], ts8) - cap_radius[k] - need
                 if d < worst:
                     worst = d
                     clr_cap[i] = k

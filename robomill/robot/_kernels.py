@@ -63,7 +63,10 @@ def _chain_cs(q, cos_a, sin_a, xyz, qidx, qsign, tcp, R, p, n_frames):
         th = 0.0
         if qidx[i] >= 0:
             th = qsign[i] * q[qidx[i]]
-        ct = math.cos(th); st = math.sin(th)
+        if th == 0.0:  # a virtual frame or a zero angle: cos(+-0) = 1, sin(+-0) = +-0 exactly
+            ct = 1.0; st = th
+        else:
+            ct = math.cos(th); st = math.sin(th)
         # R = B @ RotZ(theta): columns x*ct + y*st, -x*st + y*ct, z
         r00 = b00 * ct + b01 * st; r01 = -b00 * st + b01 * ct; r02 = b02
         r10 = b10 * ct + b11 * st; r11 = -b10 * st + b11 * ct; r12 = b12
