@@ -38,3 +38,21 @@ def test_same_seed_same_result_and_infeasible_reported():
     assert a == b
     assert not a.best.feasible and math.isinf(a.best.objective)
     assert a.best.violation < 1.05  # it still minimised the violation towards (0, 0)
+
+
+def test_projection_wraps_periodic_and_clips_the_others_bit_for_bit():
+    """The projector against its obvious form (the boolean-mask code it replaced): the
+    same bits, so the annealing's trajectory cannot change."""
+    from robomill.place.anneal import _projector
+    rng = np.random.default_rng(3)
+    lo = np.array([-1000.0, 200.0, 0.0, -np.pi, -np.pi, 5.0])
+    hi = np.array([1500.0, 900.0, 0.0, np.pi, np.pi, 5.0])
+    per = np.array([False, False, False, True, True, True])
+    span = hi - lo
+    project = _projector(lo, hi, per)
+    for _ in range(2000):
+        v = lo + (rng.random(6) * 3.0 - 1.0) * np.maximum(span, 1.0)
+        w = v.copy()
+        w[per] = lo[per] + np.mod(w[per] - lo[per], np.where(span[per] > 0, span[per], 1.0))
+        w[~per] = np.clip(w[~per], lo[~per], hi[~per])
+        assert project(v).tobytes() == w.tobytes()

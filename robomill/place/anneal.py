@@ -58,13 +58,17 @@ class AnnealResult:
 
 
 def _projector(lo: np.ndarray, hi: np.ndarray, per: np.ndarray):
-    """v -> v inside the box: periodic variables wrapped, the others clipped."""
+    """v -> v inside the box: periodic variables wrapped, the others clipped (the index
+    arrays and bounds of each kind taken once: a step of the annealing projects once)."""
     span = hi - lo
+    ip, inp = np.flatnonzero(per), np.flatnonzero(~per)
+    lo_p, lo_n, hi_n = lo[ip], lo[inp], hi[inp]
+    span_p = np.where(span[ip] > 0, span[ip], 1.0)
 
     def project(v: np.ndarray) -> np.ndarray:
         w = v.copy()
-        w[per] = lo[per] + np.mod(w[per] - lo[per], np.where(span[per] > 0, span[per], 1.0))
-        w[~per] = np.clip(w[~per], lo[~per], hi[~per])
+        w[ip] = lo_p + np.mod(v[ip] - lo_p, span_p)
+        w[inp] = np.clip(v[inp], lo_n, hi_n)
         return w
 
     return project
