@@ -46,8 +46,10 @@ def _timed(cmd: list[str], log: Path) -> dict:
     """Run ``cmd`` under /usr/bin/time -v: exit code, wall, user + system CPU, peak RSS."""
     t0 = time.perf_counter()
     with open(log, "w") as f:
+        # from the log's folder, not the checkout: `python -m` puts the working folder first
+        # on sys.path, which would import this checkout's robomill instead of --code's
         p = subprocess.run(["/usr/bin/time", "-v", *cmd], stdout=f, stderr=subprocess.STDOUT,
-                           cwd=REPO, env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+                           cwd=log.parent, env={**os.environ, "NUMBA_NUM_THREADS": "1"})
     wall = time.perf_counter() - t0
     text = log.read_text(errors="replace")
 
@@ -123,9 +125,9 @@ def main() -> None:
     if args.code:
         os.environ["PYTHONPATH"] = os.pathsep.join(
             [str(Path(args.code).resolve())] + [p for p in [os.environ.get("PYTHONPATH")] if p])
-    out = Path(args.out)
+    out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [Path(j) for j in args.jobs] or [REPO / "samples" / "apt" / f"{n}.apt"
+    jobs = [Path(j).resolve() for j in args.jobs] or [REPO / "samples" / "apt" / f"{n}.apt"
                                             for n in ("stairway", "pocket", "fiveaxis")]
     if args.corpus:
         jobs += corpus_jobs(out)
@@ -147,7 +149,7 @@ def main() -> None:
             for cmd, log in ((["place", str(job), "-o", str(d / "placement.json")], "place"),
                              (["design", str(job), "--placement", str(d / "placement.json"),
                                "-o", str(d / "design.json"), "--allow-chatter"], "design")):
-                r = subprocess.run([*ROBOMILL, "-q", *cmd], cwd=REPO, capture_output=True,
+                r = subprocess.run([*ROBOMILL, "-q", *cmd], cwd=d, capture_output=True,
                                    env={**os.environ, "NUMBA_NUM_THREADS": "1"})
                 row[f"{log}_exit"] = r.returncode
         else:
