@@ -33,8 +33,8 @@ def program_name(apt_file: str) -> str:
 @click.option("--allow-chatter", is_flag=True, help="Go on where design predicts chatter.")
 @click.option("--allow-worse", is_flag=True,
               help="Write the program even where the nominal validation finds a cut "
-                   "machined worse with compensation than without (a warning instead of "
-                   "exit 1).")
+                   "machined worse with compensation than without, or its simulation "
+                   "running away (a warning instead of exit 1).")
 @click.option("--robot", "robot_file", type=click.Path(dir_okay=False), default=None)
 @click.option("--cell", "cell_file", type=click.Path(dir_okay=False), default=None)
 @click.option("--tool-length", "tool_length_mm", type=float, default=None)
@@ -218,11 +218,13 @@ def _run_stages(ctx, out, name, f, apt_file, seed, starts, allow_chatter, robot_
                    units={"*_mm": "mm, workpiece frame"})
     if worse and not allow_worse:
         from robomill.errors import UnsafeJobError
+        n_worse = sum(w.kind == "compensation-worse" for w in worse)
+        what = (f"the compensation machines {n_worse} cut(s) worse than no compensation"
+                if n_worse else "its simulation runs away")
         raise UnsafeJobError(
-            f"{apt_file}: the compensation machines {len(worse)} cut(s) worse than no "
-            "compensation in the nominal validation (OUT/validation.json); no program "
-            "written (a mirrored deflection does not correct a cut that vibrates: lower "
-            "a_p or choose another speed; --allow-worse writes it anyway)", worse)
+            f"{apt_file}: {what} in the nominal validation (OUT/validation.json); no "
+            "program written (a mirrored deflection does not correct a cut that vibrates: "
+            "lower a_p or choose another speed; --allow-worse writes it anyway)", worse)
     for w in worse:
         if not as_json:
             c.err.print(f"warning: line {w.line}: {w.message}", markup=False)
@@ -387,9 +389,11 @@ def _validate(c, apt_file, out, f, robot_file, material, voxel_mm, steps_per_rev
                              dynamics=not no_dynamics)
     # the run's own simulation is the validation's first pass when it ran with these options
     model_pass = _simulated_with(Path(f["simulation"]).with_suffix(".json"), opts)
+    runaway: list = []
     with _validation_progress(c, as_json) as progress:
         nominal, w_unc, w_com = nominal_check(tp, comp, placement, robot, coeffs, opts,
-                                              progress=progress, model_pass=model_pass)
+                                              progress=progress, model_pass=model_pass,
+                                              findings_out=runaway)
     cuts = [{"cut": i + 1, "first_line": u.first_line, "length_mm": u.length_mm,
              "uncompensated_max_mm": u.max_mm, "uncompensated_rms_mm": u.rms_mm,
              "compensated_max_mm": k.max_mm, "compensated_rms_mm": k.rms_mm,
@@ -398,7 +402,7 @@ def _validate(c, apt_file, out, f, robot_file, material, voxel_mm, steps_per_rev
     for cut, wu, wc in zip(cuts, w_unc, w_com):
         cut["walls_uncompensated"] = wu.to_dict()
         cut["walls_compensated"] = wc.to_dict()
-    worse = worse_cuts(nominal)
+    worse = runaway + worse_cuts(nominal)
     result = {"nominal": {"cuts": cuts, "findings": [w.to_dict() for w in worse]}}
     if n:
         from robomill.simulate.model_error import ModelError, gain_curve

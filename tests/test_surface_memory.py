@@ -34,13 +34,15 @@ def _mode(axis, fn_hz, k_n_mm):
     return w, b
 
 
-def _slow_memory_loop(fm, mat, rpm, fz, w, zeta, b, n_steps, eta0, memory=True):
+def _slow_memory_loop(fm, mat, rpm, fz, w, zeta, b, n_steps, eta0, memory=True,
+                      h_max=math.inf):
     """The obvious loop: u of every step kept (u before the start = u(0)); at every step
     each node's chip is min over k = 1 .. floor(t / T) + 1 of the chip of eq. 9 with the
     velocity k v_feed + (u(t) - u(t - kT)) / dt_chip (memory=False: k = 1 only), the forces
     from the naive twin of the force kernel with those chips, the mode stepped exactly
     (ZOH). Returns (u_y or u_x series, force series, count of node chips whose minimum
-    came from k >= 2)."""
+    came from k >= 2). ``h_max``: the force's chips capped there (the memory keeps the
+    chips themselves)."""
     seg = fm.segments
     z = seg.n_flutes
     spr = fm.steps_per_rev
@@ -78,7 +80,7 @@ def _slow_memory_loop(fm, mat, rpm, fz, w, zeta, b, n_steps, eta0, memory=True):
                     arg[i] = np.where(lower, k, arg[i])
         _, F, _, _, phi_next, _ = naive_forces(seg, coeffs, mat, np.zeros(3), np.zeros(3),
                                                n_rev_s, phi, 1, steps_per_rev=spr,
-                                               chips=tuple(best))
+                                               chips=tuple(np.minimum(x, h_max) for x in best))
         # nodes that cut (chip > 0) with the minimum from two or more teeth back
         n_deep += int(np.sum((arg[1] >= 2) & (best[1] > 0.0)))
         q = b[0, axis] * F[0, axis]
@@ -123,6 +125,33 @@ def test_surface_memory_against_the_slow_loop_when_the_tool_leaves_the_cut():
     idle = np.convolve((fmag == 0.0).astype(int), np.ones(120, int), mode="valid")
     assert idle.max() == 120
     assert np.abs(one.u[:, 0] - fast.u[:, 0]).max() > 0.01 * peak
+
+
+def test_the_chip_cap_against_the_slow_loop():
+    """The chip cap (the simulation's: the cutter's radius, which bounds a runaway
+    vibration) applied at 0.05 mm, below most chips of this cut (f_z 0.08 mm), so that it
+    acts: the kernel against the slow loop with the force's chips capped at 0.05 mm and
+    the memory kept uncapped, 2 revolutions, the same displacement and force to 1e-9 of
+    their peaks; the kernel counts the capped segments (> 1000) and the motion differs
+    from the uncapped one by more than 1 %. At the default cap (the 6 mm radius) nothing
+    of this cut is capped."""
+    shape = ToolShape(12.0, 0.0, 8.0)
+    fm = ForceModel(flute_segments(shape, 3, 45.0), TABLE3)
+    mat = lateral_window_map(shape, 3.0, *SLOT)
+    w, b = _mode(0, 40.0, 1.0e3)
+    eta0 = -0.5 / b[0, 0]
+    n = 2 * 360
+    capped = steady_cut(fm, mat, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 2,
+                        eta0=[eta0], h_max_mm=0.05)
+    free = steady_cut(fm, mat, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 2, eta0=[eta0])
+    u_slow, f_slow, _ = _slow_memory_loop(fm, mat, 3000.0, 0.08, w, 0.02, b, n, eta0,
+                                          h_max=0.05)
+    np.testing.assert_allclose(capped.u[:, 0], u_slow, rtol=0,
+                               atol=1e-9 * np.abs(u_slow).max())
+    np.testing.assert_allclose(capped.force, f_slow, rtol=0,
+                               atol=1e-9 * np.abs(f_slow).max())
+    assert capped.capped > 1000 and free.capped == 0
+    assert np.abs(capped.u[:, 0] - free.u[:, 0]).max() > 0.01 * np.abs(free.u[:, 0]).max()
 
 
 def test_one_period_option_equals_its_slow_loop():

@@ -33,7 +33,14 @@ With the midpoint rule the chip is the midpoint's and a segment cuts only if h >
 ``segment_surface_kernel`` adds the surface memory of the simulation's regenerative chip:
 each node's chip c1 from the velocities is reduced by the air gap that the node of the
 preceding flute left at the same place one tooth period earlier, c = c1 + min(0, c(t - T))
-(its docstring).
+(its docstring). It also caps the chip at ``h_max`` (the simulation passes the cutter's
+radius), counting the capped segments: the surface memory alone does not bound a runaway
+vibration, since at amplitudes far above the feed per tooth the chip is homogeneous in
+the displacement (c(λu) = λc(u) once k h_feed is negligible), so an unstable loop grows
+without limit; with the force of each segment bounded the damped modes are bounded too.
+A tooth does not take a chip thicker than the cutter's radius from the material in
+front of it; a cut that reaches the cap is outside what the model describes (the
+simulation reports it).
 """
 
 from __future__ import annotations
@@ -189,7 +196,7 @@ def segment_forces_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot,
     return _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip, phi0,
                         dphi, coeffs, h_min, ds_map, mode, out_force, out_torque, out_flute,
                         out_phi, no_moment, False, False, i0, i0, np.zeros((1, 1, 2)),
-                        np.zeros((1, 1), np.int64), 0, False, 0.0)
+                        np.zeros((1, 1), np.int64), 0, False, 0.0, math.inf, i0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -202,14 +209,14 @@ def segment_wrench_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot,
     return _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip, phi0,
                         dphi, coeffs, h_min, ds_map, mode, out_force, out_torque, out_flute,
                         out_phi, out_moment, True, False, i0, i0, np.zeros((1, 1, 2)),
-                        np.zeros((1, 1), np.int64), 0, False, 0.0)
+                        np.zeros((1, 1), np.int64), 0, False, 0.0, math.inf, i0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def segment_surface_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
                            phi0, dphi, coeffs, h_min, ds_map, mode, out_force, out_torque,
                            out_flute, out_phi, out_moment, want_moment, seg_id, pred, surf_h,
-                           surf_t, stamp0, use_prev, delay):
+                           surf_t, stamp0, use_prev, delay, h_max, n_capped):
     """As :func:`segment_wrench_kernel` (``want_moment``: also the moment), with the chip
     measured against the surface that the earlier teeth left (*surface memory*).
 
@@ -231,6 +238,9 @@ def segment_surface_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot
     use_prev                        the buffer holds a full tooth period (else c = c1)
     delay                           tooth period in time steps (steps_per_rev / z; linear
                                     interpolation between two stamps when not whole)
+    h_max                           the largest chip, mm (the simulation: the cutter's
+                                    radius); a thicker one is taken as h_max and counted
+    n_capped (1,) int64             += the segments whose chip was capped
 
     A node whose predecessor's entry is missing (not evaluated at that stamp: off the
     material) has no memory (c = c1).
@@ -245,11 +255,11 @@ def segment_surface_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot
         return _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
                             phi0, dphi, coeffs, h_min, ds_map, mode, out_force, out_torque,
                             out_flute, out_phi, out_moment, True, True, seg_id, pred, surf_h,
-                            surf_t, stamp0, use_prev, delay)
+                            surf_t, stamp0, use_prev, delay, h_max, n_capped)
     return _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip, phi0,
                         dphi, coeffs, h_min, ds_map, mode, out_force, out_torque, out_flute,
                         out_phi, out_moment, False, True, seg_id, pred, surf_h, surf_t,
-                        stamp0, use_prev, delay)
+                        stamp0, use_prev, delay, h_max, n_capped)
 
 
 def surface_predecessors(flute: np.ndarray, n_flutes: int) -> np.ndarray:
@@ -270,7 +280,7 @@ def surface_predecessors(flute: np.ndarray, n_flutes: int) -> np.ndarray:
 def _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip, phi0, dphi,
                  coeffs, h_min, ds_map, mode, out_force, out_torque, out_flute, out_phi,
                  out_moment, want_moment, mem, seg_id, pred, surf_h, surf_t, stamp0, use_prev,
-                 delay):
+                 delay, h_max, n_capped):
     n_steps = out_force.shape[0]
     n_seg = seg.shape[0]
     n_angle = material.shape[0]
@@ -364,6 +374,9 @@ def _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
                     surf_t[row, g] = stamp
                 if h <= h_min:
                     continue
+                if h > h_max:
+                    h = h_max
+                    n_capped[0] += 1
                 w = 1.0
                 wh = h
             else:
@@ -418,6 +431,10 @@ def _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
                     surf_h[row, g, 0] = ha
                     surf_h[row, g, 1] = hb
                     surf_t[row, g] = stamp
+                if ha > h_max or hb > h_max:  # after the memory, which keeps the chip itself
+                    ha = min(ha, h_max)
+                    hb = min(hb, h_max)
+                    n_capped[0] += 1
                 if all_in:
                     if ha > h_min:
                         if hb > h_min:

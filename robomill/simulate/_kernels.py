@@ -18,7 +18,8 @@ One call runs the force time steps of a chunk of volume steps. Per time step:
      c = c1 + min(0, c(t - T)): the chip against the deepest surface of all earlier teeth
      (``pred``, ``surf_h``, ``surf_t``: the per-segment chips of one tooth period,
      stamped with ``state_i[I_STEP]``). The buffers restart (Δu measured from the entry,
-     no memory for the first tooth period) after every gap (a rapid).
+     no memory for the first tooth period) after every gap (a rapid). A chip thicker than
+     ``h_max`` (the cutter's radius) is taken as ``h_max`` and counted in ``n_capped``.
    - ``CHIP_ONE_PERIOD``: the same without the memory (the chip against the previous
      tooth only; for comparison).
    - ``CHIP_VELOCITY``: the TCP's vibration velocity of the previous step turned into tool
@@ -93,7 +94,8 @@ def run_chunk(maps, k0, n_force, R_wt, R_pt, v_tool, w_tool, dt_chip, tab_idx, m
               delay, hist, state_i, state_f, eta, deta, tw, tv,
               out_force, out_moment, out_phi, out_u,
               row_any, vt, vr, f1, tq1, fl1, ph1, m1, wrench, tmp,
-              seg_c, sb_c, fl_c, r_seg, r_c, seg_force, pred, surf_h, surf_t, id_c):
+              seg_c, sb_c, fl_c, r_seg, r_c, seg_force, pred, surf_h, surf_t, id_c,
+              h_max, n_capped):
     """Run the time steps of volume steps ``k0 .. k0 + len(maps) - 1`` (see the module
     docstring). ``R_wt[k]``: world_R_tool, ``R_pt[k]``: workpiece_R_tool. Outputs are
     written from time index ``state_i[I_T]``: force and moment in workpiece axes, the
@@ -211,7 +213,7 @@ def run_chunk(maps, k0, n_force, R_wt, R_pt, v_tool, w_tool, dt_chip, tab_idx, m
                 nxt = segment_surface_kernel(sg, sb, fl, mat, row_any, vt, vr, dt_chip[k],
                                              phi, dphi, coeffs, h_min, ds, mode, f1, tq1,
                                              out_fl, ph1, m1, with_moment, idc, pred, surf_h,
-                                             surf_t, stamp, full, delay)
+                                             surf_t, stamp, full, delay, h_max, n_capped)
             elif with_moment:
                 # the force and the moment about the tip in one pass (the kernel sums
                 # r x dF with the segment table's r x t, r x d, r x n)

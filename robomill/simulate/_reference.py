@@ -35,7 +35,7 @@ class ReferenceDynamics:
     def __init__(self, robot, q_samples: np.ndarray, sample_t: np.ndarray, zeta: float,
                  sched, fm: ForceModel, mseg: np.ndarray, coeffs, moments: bool,
                  coupling: bool, chip: str = "regenerative", delay: float = 120.0,
-                 substeps: int = 2) -> None:
+                 substeps: int = 2, h_max: float = math.inf) -> None:
         import pinocchio as pin
 
         self.pin = pin
@@ -73,6 +73,8 @@ class ReferenceDynamics:
         nb = int(math.floor(self.delay)) + 2
         self.pred = surface_predecessors(fm._flute, fm.n_flutes)  # noqa: SLF001
         self.ids = np.arange(n_seg, dtype=np.int64)
+        self.h_max = float(h_max)  # the chip cap (the fast loop's: the cutter's radius)
+        self.n_capped = np.zeros(1, np.int64)
         self.surf_h = np.zeros((nb, n_seg, 2))
         self.surf_t = np.full((nb, n_seg), -1, np.int64)
         self.stamp = 0
@@ -221,7 +223,7 @@ class ReferenceDynamics:
                         self.phi, 2.0 * math.pi / fm.steps_per_rev, fm._coeffs,  # noqa: SLF001
                         fm.h_min_mm, fm.ds_mm, fm._mode, f1, tq1, fl1, ph1, m1,  # noqa: SLF001
                         True, c_ids, self.pred, self.surf_h, self.surf_t, self.stamp,
-                        full, self.delay)
+                        full, self.delay, self.h_max, self.n_capped)
                     F_t = f1[0].copy()
                     M_t = m1[0].copy() if self.moments else np.zeros(3)
                     phi_out = ph1[0]

@@ -33,13 +33,15 @@ CHIP_MODES = {"regenerative": SK.CHIP_REGENERATIVE, "one-period": SK.CHIP_ONE_PE
 class SteadyCut:
     """Time series of a steady cut: ``u`` (T, 6) TCP twist displacement, ``force`` (T, 3)
     on the tool (tool = world axes), ``phi`` (T,) spindle angle; ``steps_per_tooth``;
-    ``feed_mm_tooth`` the feed per tooth it was cut with."""
+    ``feed_mm_tooth`` the feed per tooth it was cut with; ``capped`` the flute-segment
+    chips capped at the cutter's radius (a runaway vibration)."""
 
     u: np.ndarray
     force: np.ndarray
     phi: np.ndarray
     steps_per_tooth: float
     feed_mm_tooth: float = 0.0
+    capped: int = 0
 
     def spread(self, axis: int, window: tuple[float, float] = (0.8, 1.0)) -> float:
         """max - min of the once-per-tooth displacement along ``axis`` over the fraction
@@ -75,7 +77,8 @@ class SteadyCut:
 
 def steady_cut(fm: ForceModel, material: np.ndarray, rpm: float, feed_mm_tooth: float,
                feed_dir, omega_rad_s, zeta, b, n_rev: int, chip: str = "regenerative",
-               phi0_rad: float = 0.0, eta0=None, deta0=None) -> SteadyCut:
+               phi0_rad: float = 0.0, eta0=None, deta0=None,
+               h_max_mm: float | None = None) -> SteadyCut:
     """Run ``n_rev`` revolutions of the cut ``material`` (an engagement map, tool frame) at
     ``rpm`` with the feed per tooth ``feed_mm_tooth`` along the unit ``feed_dir`` (tool
     axes), the TCP's dynamics the modes ``omega_rad_s`` (m,), ``zeta`` (m,) with modal
@@ -83,7 +86,9 @@ def steady_cut(fm: ForceModel, material: np.ndarray, rpm: float, feed_mm_tooth: 
     rest (or at the modal state ``eta0``, ``deta0``: the displacement the buffer starts
     from is then bᵀ eta0). ``chip``: "regenerative" (the chip against the surface the
     earlier teeth left), "one-period" (against the previous tooth only), "velocity" or
-    "none" (as SimulationOptions)."""
+    "none" (as SimulationOptions). ``h_max_mm``: the regenerative chip's cap (default the
+    cutter's radius, its flute segments' largest distance from the axis, as the
+    simulation's)."""
     if chip not in CHIP_MODES:
         raise ValueError(f"chip {chip!r} must be one of {sorted(CHIP_MODES)}")
     if not (rpm > 0 and n_rev >= 1):
@@ -117,6 +122,9 @@ def steady_cut(fm: ForceModel, material: np.ndarray, rpm: float, feed_mm_tooth: 
     de0 = np.zeros(m) if deta0 is None else np.array(deta0, dtype=np.float64).reshape(m)
     tw = bb.T @ e0
     tv = bb.T @ de0
+    h_max = (float(np.hypot(fm.segments.r[:, 0], fm.segments.r[:, 1]).max())
+             if h_max_mm is None else float(h_max_mm))
+    n_capped = np.zeros(1, np.int64)
     SK.run_chunk(
         maps, 0, np.array([T], np.int64), eye, eye, v, np.zeros((1, 3)),
         np.array([dt_chip]), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1),
@@ -137,8 +145,9 @@ def steady_cut(fm: ForceModel, material: np.ndarray, rpm: float, feed_mm_tooth: 
         r_c=np.zeros((nseg, 3)), seg_force=np.zeros((1, nseg, 3)),
         pred=surface_predecessors(fm._flute, z),  # noqa: SLF001
         surf_h=np.zeros((nb, nseg, 2)), surf_t=np.full((nb, nseg), -1, np.int64),
-        id_c=np.zeros(nseg, np.int64))
-    return SteadyCut(out_u, out_force, out_phi, delay, float(feed_mm_tooth))
+        id_c=np.zeros(nseg, np.int64), h_max=h_max, n_capped=n_capped)
+    return SteadyCut(out_u, out_force, out_phi, delay, float(feed_mm_tooth),
+                     int(n_capped[0]))
 
 
 def unstable(cut: SteadyCut, axes=(0, 1, 2)) -> bool:

@@ -1106,6 +1106,7 @@ class _Loop:
                             surf_t=np.full((nb_s, len(fm.segments)), -1, np.int64),
                             id_c=np.zeros(len(fm.segments), np.int64))
         self.runs = _Runs()
+        self.n_capped = np.zeros(1, np.int64)  # segment chips capped at the cutter's radius
         self.model = 0                     # the current modal model, global index
         self.model_t: list = []            # first force time step of each model change
         self.model_g: list = []            # ... and that model
@@ -1197,7 +1198,8 @@ def _cut_along(robot: RobotModel, job: _Job, prog: _Program, o: SimulationOption
             from ._reference import ReferenceDynamics
             ref = ReferenceDynamics(robot, job.q, prog.sample_step_t, job.zeta, sched, fm,
                                     mseg, job.coeffs, o.moments, o.coupling, chip=o.chip,
-                                    delay=lp.delay)
+                                    delay=lp.delay, h_max=job.shape.radius_mm)
+            ref.n_capped = lp.n_capped  # one count
         ph.lap("setup")
         for ch in run_steps(job.grid, job.shape, steps, job.cfg, chunk=CHUNK_STEPS):
             ph.lap("engagement")
@@ -1228,7 +1230,8 @@ def _cut_along(robot: RobotModel, job: _Job, prog: _Program, o: SimulationOption
                              A_all, g_all, b_all, om_all, ze_all, Tr_all, o.dynamics,
                              chip_mode, lp.delay, lp.hist, lp.state_i, lp.state_f, lp.eta,
                              lp.deta, lp.tw, lp.tv, buf_force, buf_moment, buf_phi, buf_u,
-                             **lp.scratch, **lp.surface)
+                             **lp.scratch, **lp.surface, h_max=job.shape.radius_mm,
+                             n_capped=lp.n_capped)
             ph.lap("time_loop")
             if mt:
                 u_p3 = stats.displacement(t, F, M, u)
@@ -1389,6 +1392,15 @@ def _summary(robot: RobotModel, job: _Job, tb: _Program, st: _Stats, lp: _Loop,
     unstable = np.flatnonzero(cutting & (vib > np.maximum(snorm, UNSTABLE_MIN_MM))) \
         if o.dynamics else np.zeros(0, np.int64)
     summary["unstable_samples"] = int(len(unstable))
+    # chips capped at the cutter's radius (the force kernel's bound): a runaway vibration
+    summary["capped_chips"] = int(lp.n_capped[0])
+    if summary["capped_chips"]:
+        findings.append(Finding(
+            "runaway", f"the vibration runs away: {summary['capped_chips']} flute-segment chips "
+            f"reached the cutter's radius {job.shape.radius_mm:g} mm and were capped there "
+            f"(peak force {summary['peak_force_N']:.0f} N); the cut is unstable beyond what "
+            "the model describes", None, severity="warning"))
+        warnings.append(findings[-1].message)
     if len(unstable):
         i = int(unstable[0])
         findings.append(Finding(

@@ -157,7 +157,8 @@ class Trial:
 def machine(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
             coefficients: CuttingCoefficients, options, passes: int = 2,
             first_grid: list | None = None, progress=None,
-            first_deflection: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+            first_deflection: np.ndarray | None = None,
+            findings_out: list | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The errors (P, 3), workpiece frame, of the ideal and of the compensated program
     machined by ``robot`` in ``coefficients``' material, simulated in full.
 
@@ -183,7 +184,9 @@ def machine(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
     ``first_grid``: a list that receives pass 1's machined stock (the stock cut along the
     ideal path) when pass 1 is simulated here. ``progress``: called as ``progress(what,
     done, total)`` while each simulation runs (``what`` names the simulation, e.g. "pass
-    2, uncompensated"; done and total in simulated seconds)."""
+    2, uncompensated"; done and total in simulated seconds). ``findings_out``: a list that
+    receives a :class:`robomill.errors.Finding` ("runaway") for each simulation whose chips
+    reached the cap (its vibration runs away: the errors are then not a prediction)."""
     from .simulation import simulate
     ideal_p = np.asarray(comp_arrays["tcp_ideal_mm"], dtype=np.float64)
     axis = np.asarray(comp_arrays["tool_axis"], dtype=np.float64)
@@ -202,6 +205,13 @@ def machine(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
                        (lambda done, total: progress(what, done, total)))
         if grid_out is not None:
             grid_out.append(res.grid)
+        capped = int(res.summary.get("capped_chips", 0))
+        if capped and findings_out is not None:
+            from robomill.errors import Finding
+            findings_out.append(Finding(
+                "runaway", f"the validation's simulation ({what}) runs away: {capped} chips "
+                f"capped at the cutter's radius, peak force {res.summary['peak_force_N']:.0f} "
+                "N; its errors are not a prediction"))
         return at_points(res.arrays, n, "deflection_mm")
 
     if first_deflection is not None:
@@ -518,7 +528,7 @@ def _same_grid(grid, toolpath: Toolpath, voxel_mm: float) -> bool:
 
 def nominal_check(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
                   coefficients: CuttingCoefficients, options=None, walls: bool = True,
-                  progress=None, model_pass: bool = False
+                  progress=None, model_pass: bool = False, findings_out: list | None = None
                   ) -> tuple[Trial, list[WallError], list[WallError]]:
     """The ideal and the compensated program machined on the nominal robot and material
     (:func:`machine`): the predicted machining error without and with compensation when
@@ -528,7 +538,7 @@ def nominal_check(toolpath: Toolpath, comp_arrays: dict, placement, robot: Robot
     ``model_pass``: ``comp_arrays["deflection_mm"]`` is the deflection of the job's own
     simulation with this robot, material and ``options`` (true of a compensation made from
     it); it is then pass 1 (:func:`machine`'s ``first_deflection``) instead of simulating
-    the ideal path again."""
+    the ideal path again. ``findings_out``: see :func:`machine`."""
     from .simulation import SimulationOptions
     opts = options if options is not None else SimulationOptions()
     ideal_p = np.asarray(comp_arrays["tcp_ideal_mm"], dtype=np.float64)
@@ -539,7 +549,7 @@ def nominal_check(toolpath: Toolpath, comp_arrays: dict, placement, robot: Robot
     e_unc, e_com = machine(toolpath, comp_arrays, placement, robot, coefficients, opts,
                            first_grid=first, progress=progress,
                            first_deflection=comp_arrays["deflection_mm"] if model_pass
-                           else None)
+                           else None, findings_out=findings_out)
     unc = cut_errors(e_unc, ideal_p, axis, runs, line)
     com = cut_errors(e_com, ideal_p, axis, runs, line)
     w_unc: list[WallError] = []
