@@ -92,6 +92,16 @@ def _slow_memory_loop(fm, mat, rpm, fz, w, zeta, b, n_steps, eta0, memory=True,
     return np.array(u_out), np.array(f_out), n_deep
 
 
+def _leaving_the_cut():
+    """The 3 mm slot with a 40 Hz mode along the feed started 0.5 mm back (below): the
+    force model, map, mode, initial modal state and 2 revolutions of steps."""
+    shape = ToolShape(12.0, 0.0, 8.0)
+    fm = ForceModel(flute_segments(shape, 3, 45.0), TABLE3)
+    mat = lateral_window_map(shape, 3.0, *SLOT)
+    w, b = _mode(0, 40.0, 1.0e3)
+    return fm, mat, w, b, -0.5 / b[0, 0], 2 * 360
+
+
 def test_surface_memory_against_the_slow_loop_when_the_tool_leaves_the_cut():
     """A 12 mm 3-flute 45 deg end mill in a 3 mm slot at 3000 1/min (tooth frequency
     150 Hz), f_z = 0.08 mm, with a 40 Hz mode along the feed x (1e3 N/mm, 2 %) started
@@ -104,12 +114,7 @@ def test_surface_memory_against_the_slow_loop_when_the_tool_leaves_the_cut():
     in the order of sums; integer delay, 120 steps); the minimum came from k >= 2 at many
     node chips (measured 20 520; asserted > 100); the chip against the previous tooth only
     (one-period) gives a different motion (by more than 1 % of the peak)."""
-    shape = ToolShape(12.0, 0.0, 8.0)
-    fm = ForceModel(flute_segments(shape, 3, 45.0), TABLE3)
-    mat = lateral_window_map(shape, 3.0, *SLOT)
-    w, b = _mode(0, 40.0, 1.0e3)
-    eta0 = -0.5 / b[0, 0]
-    n = 2 * 360
+    fm, mat, w, b, eta0, n = _leaving_the_cut()
     fast = steady_cut(fm, mat, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 2,
                       eta0=[eta0])
     one = steady_cut(fm, mat, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 2,
@@ -135,12 +140,7 @@ def test_the_chip_cap_against_the_slow_loop():
     their peaks; the kernel counts the capped segments (> 1000) and the motion differs
     from the uncapped one by more than 1 %. At the default cap (the 6 mm radius) nothing
     of this cut is capped."""
-    shape = ToolShape(12.0, 0.0, 8.0)
-    fm = ForceModel(flute_segments(shape, 3, 45.0), TABLE3)
-    mat = lateral_window_map(shape, 3.0, *SLOT)
-    w, b = _mode(0, 40.0, 1.0e3)
-    eta0 = -0.5 / b[0, 0]
-    n = 2 * 360
+    fm, mat, w, b, eta0, n = _leaving_the_cut()
     capped = steady_cut(fm, mat, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 2,
                         eta0=[eta0], h_max_mm=0.05)
     free = steady_cut(fm, mat, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 2, eta0=[eta0])
