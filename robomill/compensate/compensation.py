@@ -357,18 +357,16 @@ class PathIK:
     reasons: dict = field(default_factory=dict)
 
 
-def track_ik(robot: RobotModel, world_T_tool: np.ndarray, axes_guess_rad: np.ndarray, *,
-             iterations: int = 12, tol_mm: float = 1e-7, tol_rad: float = 1e-10) -> PathIK:
-    """Axis angles of many TCP poses (n, 4, 4), each found by Newton steps on the forward
-    kinematics from its guess (n, 6): the solution the robot reaches continuously from the
-    guess (no wrapping, no change of configuration). A pose where Newton does not converge
-    is solved by :func:`robomill.robot.ik.solve_ik` (every solution) and the one nearest to its
-    guess is taken; if there is none, it is unreachable."""
-    T = np.asarray(world_T_tool, dtype=np.float64)
-    n = T.shape[0]
-    q = robot.q_from_axes(np.asarray(axes_guess_rad, dtype=np.float64)).copy()
-    ok = np.zeros(n, dtype=bool)
-    if n:
+_IK_BLOCK = 8192  # poses per block of track_ik's Newton steps
+
+
+def _newton_block(robot: RobotModel, T: np.ndarray, q: np.ndarray, iterations: int,
+                  tol_mm: float, tol_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """track_ik's Newton steps on the poses T (n, 4, 4) from the model angles q (n, 6):
+    (q, converged)."""
+    q = q.copy()
+    ok = np.zeros(len(T), dtype=bool)
+    if len(T):
         for _ in range(iterations):
             F = robot.fk_batch(q)
             dp = T[:, :3, 3] - F[:, :3, 3]
@@ -395,6 +393,26 @@ def track_ik(robot: RobotModel, world_T_tool: np.ndarray, axes_guess_rad: np.nda
             dp = T[:, :3, 3] - F[:, :3, 3]
             dr = log_rotation(T[:, :3, :3] @ np.transpose(F[:, :3, :3], (0, 2, 1)))
             ok = (np.abs(dp).max(axis=1) < tol_mm) & (np.abs(dr).max(axis=1) < tol_rad)
+    return q, ok
+
+
+def track_ik(robot: RobotModel, world_T_tool: np.ndarray, axes_guess_rad: np.ndarray, *,
+             iterations: int = 12, tol_mm: float = 1e-7, tol_rad: float = 1e-10) -> PathIK:
+    """Axis angles of many TCP poses (n, 4, 4), each found by Newton steps on the forward
+    kinematics from its guess (n, 6): the solution the robot reaches continuously from the
+    guess (no wrapping, no change of configuration). A pose where Newton does not converge
+    is solved by :func:`robomill.robot.ik.solve_ik` (every solution) and the one nearest to its
+    guess is taken; if there is none, it is unreachable."""
+    T = np.asarray(world_T_tool, dtype=np.float64)
+    n = T.shape[0]
+    q = robot.q_from_axes(np.asarray(axes_guess_rad, dtype=np.float64)).copy()
+    ok = np.zeros(n, dtype=bool)
+    # Newton in blocks of poses: the Jacobians (1.2 kB a pose) of a long path are never
+    # held at once; each pose's steps depend on it alone, so the numbers are the same
+    for b0 in range(0, n, _IK_BLOCK):
+        b1 = min(b0 + _IK_BLOCK, n)
+        q[b0:b1], ok[b0:b1] = _newton_block(robot, T[b0:b1], q[b0:b1], iterations,
+                                            tol_mm, tol_rad)
     axes = robot.axes_from_q(q)
     reasons: dict[int, str] = {}
     for i in np.flatnonzero(~ok):
