@@ -185,16 +185,27 @@ def envelope_capsules(robot: RobotModel, cell: Cell, tool: ToolGeometry) -> list
     return out
 
 
+_CLEAR_BLOCK = 16384  # poses per block of _capsule_clearances
+
+
 def _capsule_clearances(robot: RobotModel, caps: list[tuple], axes_rad: np.ndarray,
                         base_T_world: np.ndarray, centres_world: np.ndarray,
                         R_world: np.ndarray, half_mm: np.ndarray) -> np.ndarray:
     """Clearance (mm, (n, capsules, boxes); <= 0: touching or inside) of every capsule at
-    every pose (KUKA axes, rad, (n, 6)) to oriented boxes given in the world frame."""
+    every pose (KUKA axes, rad, (n, 6)) to oriented boxes given in the world frame; in
+    blocks of poses (the frames of a long path, ~1 kB a pose, are never held at once; the
+    same numbers pose by pose)."""
+    a = np.asarray(axes_rad, dtype=np.float64).reshape(-1, 6)
+    if len(a) > _CLEAR_BLOCK:
+        return np.concatenate([
+            _capsule_clearances(robot, caps, a[b0:b0 + _CLEAR_BLOCK], base_T_world,
+                                centres_world, R_world, half_mm)
+            for b0 in range(0, len(a), _CLEAR_BLOCK)], axis=0)
     from robomill.cell import clearance
     bR = base_T_world[:3, :3]
     bc = centres_world @ bR.T + base_T_world[:3, 3]
     bRs = np.einsum("ij,bjk->bik", bR, R_world)
-    q = robot.q_from_axes(np.asarray(axes_rad, dtype=np.float64).reshape(-1, 6))
+    q = robot.q_from_axes(a)
     R, p = frame_origins_batch(robot, q)
     n, K = len(q), len(caps)
     seg = np.empty((n, K, 2, 3))
