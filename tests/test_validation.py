@@ -128,3 +128,31 @@ def test_the_first_pass_stock_is_the_ideal_stock_of_the_wall_errors():
                          ideal_grid=res.grid)
     assert fresh == reused and fresh[0].probes > 30
     assert fresh[0].max_left_mm == pytest.approx(0.3, abs=0.1)
+
+
+def test_wall_errors_keep_a_cut_without_a_wall_in_its_place():
+    """A cut whose points go along the tool axis (a plunge: no feed across the axis, no
+    wall to probe) gets its row with no probes and NaN figures, in the order of the cuts,
+    without the 0/0 of a direction across the axis; the cut after it is read as usual."""
+    import warnings
+    from pathlib import Path
+    from robomill.apt.reader import read_apt
+    from robomill.simulate.validation import wall_errors
+    tp = read_apt(Path(__file__).resolve().parent.parent / "samples" / "apt" / "stairway.apt")
+    z = np.arange(40.0, 20.0 - 1e-9, -0.3)
+    y = np.arange(-20.0, 40.0 + 1e-9, 0.3)
+    plunge = np.column_stack([np.full(len(z), 30.0), np.full(len(z), -20.0), z])
+    slot = np.column_stack([np.full(len(y), 30.0), y, np.full(len(y), 20.0)])
+    ideal = np.vstack([[[30.0, -20.0, 60.0]], plunge, slot])
+    n = len(ideal)
+    kind = np.r_[KIND_START, np.full(n - 1, KIND_FEED)]
+    axis = np.tile([0, 0, 1.0], (n, 1))
+    line = np.r_[np.full(1 + len(z), 25), np.full(len(y), 26)]
+    runs = [np.arange(1, 1 + len(z)), np.arange(2 + len(z), n)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a, b = wall_errors(tp, ideal, axis, ideal + [-0.3, 0.0, 0.0], kind, line, runs,
+                           voxel_mm=0.1)
+    assert a.first_line == 25 and a.probes == 0 and np.isnan(a.max_left_mm)
+    assert b.first_line == 26 and b.probes > 30
+    assert b.max_left_mm == pytest.approx(0.3, abs=0.1)

@@ -488,12 +488,17 @@ def wall_errors(toolpath: Toolpath, ideal_p: np.ndarray, axis: np.ndarray,
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
         keep = np.unique(np.searchsorted(s, np.arange(0.0, s[-1] + 1e-9, spacing_mm)))
         keep = keep[(keep > 0) & (keep < len(r) - 1)]
-        if len(keep) == 0:
-            continue
         d = np.gradient(p, axis=0)[keep]
-        pa, aa = p[keep], a[keep]
+        aa = a[keep]
         d = d - np.sum(d * aa, axis=1, keepdims=True) * aa
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        nd = np.linalg.norm(d, axis=1)
+        across = nd > 1e-9  # a probe needs a feed across the tool axis (not a plunge)
+        keep, d, aa = keep[across], d[across] / nd[across, None], aa[across]
+        if len(keep) == 0:  # no wall to read: the cut keeps its row (NaN), in order
+            out.append(WallError(int(line[r[0]]), 0, *([math.nan] * 6), float(voxel_mm),
+                                 float(height_mm)))
+            continue
+        pa = p[keep]
         c = np.cross(aa, d)  # left of the feed
         res = {}
         for name, side in (("left", c), ("right", -c)):
