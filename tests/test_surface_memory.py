@@ -256,3 +256,28 @@ def test_simulated_boundary_matches_the_lobes_at_the_robots_pose_slow(rpm, measu
     +3.6 % (10000: 7.789 / 7.516 mm). Asserted 10 % at every speed."""
     a_sim, a_lobes = _robot_pose_agreement(rpm)
     assert abs(a_sim / a_lobes - 1.0) <= 0.10, (a_sim, a_lobes)
+
+
+def test_a_runaway_with_the_surface_memory_stays_bounded_by_the_chip_cap():
+    """The surface memory alone does not bound every runaway: a 12 mm slot (30 mm flutes)
+    at 3000 1/min against one soft mode along y (100 Hz, 2 %, 1e3 N/mm), from rest, grows
+    to 3e148 mm in 40 revolutions with the chip uncapped (h_max = inf): far above the feed
+    per tooth the chip against the deepest earlier surface is homogeneous in the
+    displacement. With the default cap (the cutter's radius) it stays finite (measured
+    28.6 mm, peak force 45 kN, 24 585 capped chips: not a prediction, a flagged runaway;
+    asserted finite, < 100 mm and counted). At 8 mm the same mode stays below the cap
+    (4.6 mm, nothing capped): the cap changes nothing there."""
+    shape = ToolShape(12.0, 0.0, 30.0)
+    fm = ForceModel(flute_segments(shape, 3, 45.0), TABLE3)
+    w, b = _mode(1, 100.0, 1.0e3)
+    deep = lateral_window_map(shape, 12.0, *SLOT)
+    free = steady_cut(fm, deep, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 40,
+                      h_max_mm=math.inf)
+    assert not np.all(np.abs(free.u) < 1e6)  # ran away (or overflowed)
+    capped = steady_cut(fm, deep, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 40)
+    assert np.all(np.isfinite(capped.u)) and np.abs(capped.u).max() < 100.0
+    assert capped.capped > 1000
+    mid = lateral_window_map(shape, 8.0, *SLOT)
+    a = steady_cut(fm, mid, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 40)
+    z = steady_cut(fm, mid, 3000.0, 0.08, (1.0, 0, 0), [w], [0.02], b, 40, h_max_mm=math.inf)
+    assert a.capped == 0 and np.array_equal(a.u, z.u)
