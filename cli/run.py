@@ -227,7 +227,8 @@ def _run_stages(ctx, out, name, f, apt_file, seed, starts, allow_chatter, robot_
             "lower a_p or choose another speed; --allow-worse writes it anyway)", worse)
     for w in worse:
         if not as_json:
-            c.err.print(f"warning: line {w.line}: {w.message}", markup=False)
+            where = "" if w.line is None else f"line {w.line}: "
+            c.err.print(f"warning: {where}{w.message}", markup=False)
     stage("emit-krl", compensation=f["compensation"], output=f["src"],
           krl_config=krl_config, cell_file=cell_file, apt_file=apt_file, force=force,
           **common)

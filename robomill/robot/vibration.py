@@ -83,43 +83,23 @@ def discretise(model: ModalModel, h: float) -> tuple[np.ndarray, np.ndarray]:
 def modal_step(A, g, b, eta, deta, wrench, twist_out, twist_vel_out):
     """Advance every mode one step under ``wrench`` (6) held over the step; write the TCP
     twist displacement and velocity (6 each) after the step. No allocation."""
-    # the sums in scalars (the outputs may alias the inputs as far as the compiler knows,
-    # so array accumulators would be stored at every mode); the same order of additions
     m = eta.shape[0]
-    w0, w1, w2, w3, w4, w5 = wrench[0], wrench[1], wrench[2], wrench[3], wrench[4], wrench[5]
-    t0 = t1 = t2 = t3 = t4 = t5 = 0.0
-    v0 = v1 = v2 = v3 = v4 = v5 = 0.0
+    for k in range(6):
+        twist_out[k] = 0.0
+        twist_vel_out[k] = 0.0
     for i in range(m):
-        b0, b1, b2, b3, b4, b5 = b[i, 0], b[i, 1], b[i, 2], b[i, 3], b[i, 4], b[i, 5]
         u = 0.0
-        u += b0 * w0
-        u += b1 * w1
-        u += b2 * w2
-        u += b3 * w3
-        u += b4 * w4
-        u += b5 * w5
+        for k in range(6):
+            u += b[i, k] * wrench[k]
         e0 = eta[i]
         d0 = deta[i]
         e1 = A[i, 0, 0] * e0 + A[i, 0, 1] * d0 + g[i, 0] * u
         d1 = A[i, 1, 0] * e0 + A[i, 1, 1] * d0 + g[i, 1] * u
         eta[i] = e1
         deta[i] = d1
-        t0 += b0 * e1
-        t1 += b1 * e1
-        t2 += b2 * e1
-        t3 += b3 * e1
-        t4 += b4 * e1
-        t5 += b5 * e1
-        v0 += b0 * d1
-        v1 += b1 * d1
-        v2 += b2 * d1
-        v3 += b3 * d1
-        v4 += b4 * d1
-        v5 += b5 * d1
-    twist_out[0], twist_out[1], twist_out[2] = t0, t1, t2
-    twist_out[3], twist_out[4], twist_out[5] = t3, t4, t5
-    twist_vel_out[0], twist_vel_out[1], twist_vel_out[2] = v0, v1, v2
-    twist_vel_out[3], twist_vel_out[4], twist_vel_out[5] = v3, v4, v5
+        for k in range(6):
+            twist_out[k] += b[i, k] * e1
+            twist_vel_out[k] += b[i, k] * d1
 
 
 @njit(cache=True)

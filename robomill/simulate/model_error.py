@@ -230,8 +230,7 @@ def model_error_trial(toolpath, comp_arrays: dict, placement, robot: RobotModel,
     wrench = np.concatenate([force @ W[:3, :3].T, moment @ W[:3, :3].T], axis=1)
     e_geo = geometric_error_mm(robot, kin_robot, np.radians(comp_arrays["axes_deg"]), W,
                                wrench, math.radians(err.backlash_deg), cutting)
-    exact = model_pass and all(v == 0 for v in err.to_dict().values()
-                               if not isinstance(v, bool))
+    exact = model_pass and all(v == 0 for v in err.to_dict().values())
     e_unc, e_comp = machine(toolpath, comp_arrays, placement, dyn_robot, true_coeffs, opts,
                             first_deflection=comp_arrays["deflection_mm"] if exact else None)
     ks = np.array(dyn_robot.stiffness_Nmm_per_rad) / np.array(robot.stiffness_Nmm_per_rad)
