@@ -203,6 +203,25 @@ def check_tools(tp: Any, apt_file: str) -> None:
                              expected=f"at most {MAX_TOOL_DIAMETER_MM:g} mm")
 
 
+def release_memory() -> None:
+    """Collect garbage and hand the allocator's free pages back to the system
+    (glibc's ``malloc_trim``; elsewhere only the collection): between the stages of
+    ``run``, so that one stage's freed arrays do not stay in the next one's resident set."""
+    import ctypes
+    import ctypes.util
+    import gc
+
+    gc.collect()
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        trim = getattr(libc, "malloc_trim", None)
+    except OSError:
+        trim = None
+    if trim is not None:
+        trim(0)
+
+
 def memory_available_bytes() -> int:
     """The memory this process can still use: MemAvailable of /proc/meminfo (Linux), else
     the physical memory; the smaller of that and RLIMIT_AS when one is set."""

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import click
 
-from .common import EXIT_CODES_HELP, get_ctx, handle_errors, json_option, print_json
+from .common import (EXIT_CODES_HELP, get_ctx, handle_errors, json_option, print_json,
+                     release_memory)
 
 
 def program_name(apt_file: str) -> str:
@@ -185,6 +186,7 @@ def _run_stages(ctx, out, name, f, apt_file, seed, starts, allow_chatter, robot_
         quiet = contextlib.redirect_stdout(sink) if as_json else contextlib.nullcontext()
         with quiet:
             ctx.invoke(cmd, **kw)
+        release_memory()  # what the stage freed leaves the resident set before the next
 
     common = {"robot_file": robot_file}
     stage("place", apt_file=apt_file, output=f["placement"], seed=seed, starts=starts,
@@ -208,6 +210,7 @@ def _run_stages(ctx, out, name, f, apt_file, seed, starts, allow_chatter, robot_
         validation, worse = _validate(c, apt_file, out, f, robot_file, material, voxel_mm,
                                       steps_per_rev, no_dynamics, robustness_n,
                                       robustness_seed, as_json, workers, scheduler, levels)
+        release_memory()
         from robomill.artefacts import sha256_file, write_json
         write_json(out / "validation.json", "validation", 1, validation,
                    inputs={"apt": sha256_file(apt_file),
@@ -375,6 +378,7 @@ def _validate(c, apt_file, out, f, robot_file, material, voxel_mm, steps_per_rev
     from robomill.robot import build_robot
     from robomill.simulate import SimulationOptions
     from robomill.simulate import nominal_check, summarise, worse_cuts
+    from robomill.simulate import NOMINAL_ARRAYS
 
     from .simulate import _placement
 
@@ -386,6 +390,8 @@ def _validate(c, apt_file, out, f, robot_file, material, voxel_mm, steps_per_rev
     robot = build_robot(robot_file, L)
     coeffs = coefficients_for(tp, material)
     comp = read_npz(f["compensation"], "compensation", 1).arrays
+    if not n:  # the nominal check alone: only its arrays held through its simulations
+        comp = {k: comp[k] for k in NOMINAL_ARRAYS}
     opts = SimulationOptions(voxel_mm=voxel_mm, steps_per_rev=steps_per_rev,
                              dynamics=not no_dynamics)
     # the run's own simulation is the validation's first pass when it ran with these options

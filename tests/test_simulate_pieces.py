@@ -143,3 +143,32 @@ def test_compliance_of_a_subset_and_the_blockwise_model_choice_equal_the_whole(r
     got = update_samples(lambda i: robot.compliance_batch(q[i]), s, cand, 5.0, 0.02, block=9)
     assert len(want) > 5
     np.testing.assert_array_equal(got, want)
+
+
+def test_only_the_asked_arrays_are_made_with_the_same_numbers(robot, monkeypatch):
+    """``simulate(..., arrays=...)`` (the validation's simulations): only those arrays, the
+    same numbers as the whole artefact's, the same summary; C(q) then made per block
+    (SAMPLE_BLOCK 7 here) gives the same static deflection bit for bit."""
+    tp = two_cuts()
+    opts = SimulationOptions(modal_update_mm=1.0)
+    whole = simulate(tp, PLACE, robot, options=opts)
+    monkeypatch.setattr(sim, "SAMPLE_BLOCK", 7)
+    keep = ("move_index", "deflection_mm", "deflection_static_mm")
+    some = simulate(tp, PLACE, robot, options=opts, arrays=keep)
+    assert tuple(some.arrays) == keep
+    for k in keep:
+        assert np.array_equal(some.arrays[k], whole.arrays[k]), k
+    assert some.summary == whole.summary and some.warnings == whole.warnings
+    assert np.abs(whole.arrays["deflection_static_mm"]).max() > 1e-4  # a real deflection
+    with pytest.raises(ValueError, match="no per-sample simulation array"):
+        simulate(tp, PLACE, robot, options=opts, arrays=("force_N",))
+
+
+def test_the_asked_arrays_name_every_array_of_the_artefact(robot):
+    """SAMPLE_ARRAYS is simulation.npz's per-sample set: the whole artefact is it plus the
+    per-revolution statistics and the first engagement."""
+    tp = two_cuts()
+    whole = simulate(tp, PLACE, robot, options=SimulationOptions(dynamics=False))
+    rest = set(whole.arrays) - set(sim.SAMPLE_ARRAYS)
+    assert set(sim.SAMPLE_ARRAYS) <= set(whole.arrays)
+    assert all(k.startswith(("revolution_", "engagement_", "first_engagement")) for k in rest)

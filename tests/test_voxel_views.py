@@ -11,6 +11,7 @@ import trimesh
 from robomill.errors import InputError
 from robomill.toolpath import Stock, StockBox, StockStl
 from robomill.cutting.toolshape import ToolShape
+from robomill.stock import voxels
 from robomill.stock.voxels import VoxelGrid
 
 H = 0.1
@@ -63,6 +64,18 @@ def test_height_map_and_png(tmp_path):
     np.testing.assert_allclose(z, ref)
     g.write_height_png(tmp_path / "h.png")
     assert (tmp_path / "h.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_height_map_in_blocks_of_rows_is_the_whole_map(monkeypatch):
+    """The map is made a few pixel rows at a time (no full-size temporaries): blocks of 7
+    pixels (less than a row) and of 3 rows give the one-block map exactly."""
+    g = _cut_grid()
+    whole = g.height_map(pixel_mm=H)
+    for block in (7, 3 * len(whole[1]) + 1):
+        monkeypatch.setattr(voxels, "HEIGHT_BLOCK", block)
+        z, xs, ys = g.height_map(pixel_mm=H)
+        assert np.array_equal(z, whole[0], equal_nan=True)
+    assert len(np.unique(whole[0])) > 1  # the cut shows in the map
 
 
 def test_volume_statistics():

@@ -18,6 +18,7 @@ _EXPORTS = {
     "NpySeriesWriter":   "series",
     "SERIES":            "series",
     "nominal_check":     "validation",
+    "NOMINAL_ARRAYS":    "validation",
     "placement_spec":    "validation",
     "robustness_study":  "validation",
     "run_trial_spec":    "validation",

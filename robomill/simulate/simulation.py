@@ -911,9 +911,11 @@ class _Stats:
     of steps_per_rev consecutive time steps) the force's mean, minimum, maximum and peak
     magnitude, the mean moment and the extremes of the TCP displacement, and the first
     engagement at full resolution. A window's sum runs over its time steps in order, so it
-    is the same number as a sum over the whole series."""
+    is the same number as a sum over the whole series. ``revolutions=False``: the
+    per-revolution rows and the first engagement are not kept (only the peak force)."""
 
-    def __init__(self, job: _Job, tb: _Program, o: SimulationOptions) -> None:
+    def __init__(self, job: _Job, tb: _Program, o: SimulationOptions,
+                 revolutions: bool = True) -> None:
         smp, P = job.smp, job.P
         self.job, self.tb, self.o = job, tb, o
         rev_s = np.where(smp.spindle_rpm > 0, 60.0 / np.maximum(smp.spindle_rpm, 1e-300), 0.0)
@@ -932,12 +934,13 @@ class _Stats:
         self.u_max = np.full((P, 3), -np.inf)
         spr = int(o.steps_per_rev)
         R = -(-tb.T_total // spr)
-        self.spr, self.R = spr, R
-        self.r_t = np.zeros((R, 2))
+        self.spr, self.R, self.keep_rev = spr, R, revolutions
+        Rk = R if revolutions else 0
+        self.r_t = np.zeros((Rk, 2))
         # finished revolutions in float32 (their artefact dtype); the float64 sums and
         # extremes only for the revolutions of the current chunk, the last one carried
         # over while it is not complete
-        self.rev = {k: np.zeros((R, 3) if k != "peak" else R, np.float32)
+        self.rev = {k: np.zeros((Rk, 3) if k != "peak" else Rk, np.float32)
                     for k in ("f", "fmin", "fmax", "peak", "m", "umin", "umax")}
         self.open_r = -1
         self.open_row: dict | None = None
@@ -996,6 +999,8 @@ class _Stats:
                 SK.window_accumulate(a, b, rows, u, self.U)
             SK.window_minmax(a, b, rows, u_p3, self.u_min, self.u_max)
         self._revolutions(g0, F, M, u_p3)
+        if not self.keep_rev:
+            return
         g = g0 + np.arange(m)
         r = g // self.spr
         s0 = g % self.spr == 0
@@ -1041,6 +1046,8 @@ class _Stats:
             self.open_r, self.open_row = -1, None
 
     def _store(self, r0: int, acc: dict, done: int) -> None:
+        if not self.keep_rev:
+            return
         f32 = np.float32
         n = np.maximum(acc["n"][:done], 1)[:, None]
         sl = slice(r0, r0 + done)
@@ -1133,7 +1140,8 @@ class _Loop:
 
 def _cut_along(robot: RobotModel, job: _Job, prog: _Program, o: SimulationOptions,
                progress: Callable[[float, float], None] | None, ph: _Phases,
-               sink=None, modal: _ModalModels | None = None) -> tuple[_Stats, _Loop]:
+               sink=None, modal: _ModalModels | None = None,
+               revolutions: bool = True) -> tuple[_Stats, _Loop]:
     """The volume/force/dynamics loop: the stock cut volume step by volume step, each step's
     engagement map driving the force kernel and the modal dynamics for its time steps,
     one piece of moves after the other (the plan, time base and modal models of one piece
@@ -1152,7 +1160,7 @@ def _cut_along(robot: RobotModel, job: _Job, prog: _Program, o: SimulationOption
     buf_force, buf_moment = np.zeros((B, 3)), np.zeros((B, 3))
     buf_phi, buf_u = np.zeros(B), np.zeros((B, 6))
     removed = prog.removed
-    stats = _Stats(job, prog, o)
+    stats = _Stats(job, prog, o, revolutions)
     if sink is not None:
         sink.begin(T_total)
     m = modal.schedule(0, 0).omega.shape[1] if o.dynamics and K else 1
@@ -1273,9 +1281,11 @@ class _PerSample:
 
 
 def _per_sample(job: _Job, prog: _Program, st: _Stats, lp: _Loop,
-                modal: _ModalModels | None, o: SimulationOptions) -> _PerSample:
-    """Per sample: windows of one revolution around the time the tool passes."""
-    smp, P, K, C, R_w_p = job.smp, job.P, prog.K, job.compliance(), job.R_w_p
+                modal: _ModalModels | None, o: SimulationOptions,
+                whole_C: bool = True) -> _PerSample:
+    """Per sample: windows of one revolution around the time the tool passes
+    (``whole_C``: C(q) of all samples made and kept in ``job.C``, else per block)."""
+    smp, P, K, R_w_p = job.smp, job.P, prog.K, job.R_w_p
     lo, hi = st.lo, st.hi
     has = (hi > lo) & (smp.kind == KIND_FEED)
     lo = np.where(has, lo, 0).astype(np.int64)
@@ -1284,7 +1294,14 @@ def _per_sample(job: _Job, prog: _Program, st: _Stats, lp: _Loop,
     F_mean = np.where(has[:, None], st.F / n, 0.0)
     M_mean = np.where(has[:, None], st.M / n, 0.0)
     wrench_w = np.hstack([F_mean @ R_w_p.T, M_mean @ R_w_p.T])
-    static_w = np.einsum("pij,pj->pi", C, wrench_w)
+    if job.C is not None or whole_C:  # C(q) kept: simulation.npz's compliance_world
+        static_w = np.einsum("pij,pj->pi", job.compliance(), wrench_w)
+    else:  # C(q) per block only (288 B a sample less held; the same rows)
+        static_w = np.empty((P, 6))
+        for a in range(0, P, SAMPLE_BLOCK):
+            b = min(a + SAMPLE_BLOCK, P)
+            static_w[a:b] = np.einsum("pij,pj->pi", job.compliance(np.arange(a, b)),
+                                      wrench_w[a:b])
     dyn_excess_w = np.zeros((P, 6))
     if o.dynamics and K:
         mean_u = np.where(has[:, None], st.U / n, 0.0)
@@ -1310,42 +1327,56 @@ def _per_sample(job: _Job, prog: _Program, st: _Stats, lp: _Loop,
 
 
 def _arrays(robot: RobotModel, job: _Job, tb: _Program, st: _Stats, ps: _PerSample,
-            placement: Placement) -> dict:
+            placement: Placement, keep=None) -> dict:
     """simulation.npz's arrays (docs/artefacts.md): per sample, per revolution and the
-    first engagement (never the whole time series: see :mod:`robomill.simulate.series`)."""
+    first engagement (never the whole time series: see :mod:`robomill.simulate.series`).
+    ``keep``: the names of the arrays to make (None: all)."""
     smp, W, R_w_p = job.smp, job.W, job.R_w_p
-    arrays = {
-        **st.revolution_arrays(),
-        **st.first.arrays(),
-        "path_s_mm": smp.s_mm,
-        "sample_time_s": tb.sample_step_t,
-        "tcp_ideal_mm": smp.position_mm,
-        "tool_axis": smp.tool_axis,
-        "axes_deg": np.degrees(robot.axes_from_q(job.q)),
-        "force_mean_N": ps.F_mean,
-        "moment_mean_Nmm": ps.M_mean,
-        "force_mean_world_N": ps.F_mean @ R_w_p.T,
-        "deflection_mm": ps.defl_p[:, :3].copy(),
-        "deflection_rot_rad": ps.defl_p[:, 3:].copy(),
-        "deflection_static_mm": ps.static_p[:, :3].copy(),
-        "deflection_world_mm": ps.defl_w[:, :3].copy(),
-        "deflection_rot_world_rad": ps.defl_w[:, 3:].copy(),
-        "tcp_deflected_mm": smp.position_mm + ps.defl_p[:, :3],
-        "vibration_mm": ps.vib,
-        "mrr_mm3_s": ps.mrr,
-        "compliance_world": job.compliance(),
-        "move_index": smp.move.astype(np.int64),
-        "line": smp.line.astype(np.int64),
-        "kind": smp.kind.astype(np.int8),
-        "feed_mm_min": smp.feed_mm_min,
-        "spindle_rpm": smp.spindle_rpm,
+    made = {
+        "path_s_mm": lambda: smp.s_mm,
+        "sample_time_s": lambda: tb.sample_step_t,
+        "tcp_ideal_mm": lambda: smp.position_mm,
+        "tool_axis": lambda: smp.tool_axis,
+        "axes_deg": lambda: np.degrees(robot.axes_from_q(job.q)),
+        "force_mean_N": lambda: ps.F_mean,
+        "moment_mean_Nmm": lambda: ps.M_mean,
+        "force_mean_world_N": lambda: ps.F_mean @ R_w_p.T,
+        "deflection_mm": lambda: ps.defl_p[:, :3].copy(),
+        "deflection_rot_rad": lambda: ps.defl_p[:, 3:].copy(),
+        "deflection_static_mm": lambda: ps.static_p[:, :3].copy(),
+        "deflection_world_mm": lambda: ps.defl_w[:, :3].copy(),
+        "deflection_rot_world_rad": lambda: ps.defl_w[:, 3:].copy(),
+        "tcp_deflected_mm": lambda: smp.position_mm + ps.defl_p[:, :3],
+        "vibration_mm": lambda: ps.vib,
+        "mrr_mm3_s": lambda: ps.mrr,
+        "compliance_world": lambda: job.compliance(),
+        "move_index": lambda: smp.move.astype(np.int64),
+        "line": lambda: smp.line.astype(np.int64),
+        "kind": lambda: smp.kind.astype(np.int8),
+        "feed_mm_min": lambda: smp.feed_mm_min,
+        "spindle_rpm": lambda: smp.spindle_rpm,
         # the robot model's world is the robot base frame (docs/conventions.md)
-        "world_T_workpiece": W,
+        "world_T_workpiece": lambda: W,
     }
     if placement.world_T_base is not None:
-        arrays["cell_world_T_workpiece"] = np.asarray(placement.world_T_workpiece, float)
-        arrays["cell_world_T_base"] = np.asarray(placement.world_T_base, float)
-    return arrays
+        made["cell_world_T_workpiece"] = lambda: np.asarray(placement.world_T_workpiece,
+                                                            float)
+        made["cell_world_T_base"] = lambda: np.asarray(placement.world_T_base, float)
+    if keep is None:
+        arrays = {**st.revolution_arrays(), **st.first.arrays()}
+        arrays.update((k, f()) for k, f in made.items())
+        return arrays
+    return {k: made[k]() for k in keep}
+
+
+SAMPLE_ARRAYS = ("path_s_mm", "sample_time_s", "tcp_ideal_mm", "tool_axis", "axes_deg",
+                 "force_mean_N", "moment_mean_Nmm", "force_mean_world_N", "deflection_mm",
+                 "deflection_rot_rad", "deflection_static_mm", "deflection_world_mm",
+                 "deflection_rot_world_rad", "tcp_deflected_mm", "vibration_mm", "mrr_mm3_s",
+                 "compliance_world", "move_index", "line", "kind", "feed_mm_min",
+                 "spindle_rpm", "world_T_workpiece")
+"""The per-sample arrays of simulation.npz that ``simulate(..., arrays=...)`` can ask for
+(the cell frames too when the placement has them)."""
 
 
 def _summary(robot: RobotModel, job: _Job, tb: _Program, st: _Stats, lp: _Loop,
@@ -1419,7 +1450,8 @@ def simulate(toolpath: Toolpath, placement: Placement, robot: RobotModel, *,
              material: str | CuttingCoefficients | None = None,
              cutters: Cutters | None = None,
              progress: Callable[[float, float], None] | None = None,
-             time_series=False, piece_steps: int | None = PIECE_STEPS) -> SimulationResult:
+             time_series=False, piece_steps: int | None = PIECE_STEPS,
+             arrays=None) -> SimulationResult:
     """Simulate the placed program (see the module docstring). ``spindle_rpm`` and
     ``feed_mm_min`` are the design's (None: the program's). ``progress(done_s, total_s)``
     is called with the simulated time after each chunk of volume steps.
@@ -1432,9 +1464,19 @@ def simulate(toolpath: Toolpath, placement: Placement, robot: RobotModel, *,
     ``piece_steps``: volume steps per piece of moves (:func:`move_pieces`; None: the whole
     program in one piece). The results do not depend on it, the memory does.
 
+    ``arrays``: the names of the per-sample arrays of simulation.npz to return (None: all
+    of simulation.npz's; e.g. the validation's ``("move_index", "deflection_mm")``): the
+    others, the per-revolution statistics and the first engagement are not made, and C(q)
+    is made per block and not kept (the same numbers, less memory on a long program).
+
     Raises :class:`UnsafeJobError` when a pose is unreachable or outside the joint limits.
     """
     o = options
+    if arrays is not None:
+        unknown = sorted(set(arrays) - set(SAMPLE_ARRAYS) - {"cell_world_T_workpiece",
+                                                              "cell_world_T_base"})
+        if unknown:
+            raise ValueError(f"no per-sample simulation array {unknown}")
     ph = _Phases()
     job = _placed_job(toolpath, placement, robot, spindle_rpm, feed_mm_min, o, material,
                       cutters, ph)
@@ -1447,12 +1489,14 @@ def simulate(toolpath: Toolpath, placement: Placement, robot: RobotModel, *,
     ph.lap("modal")
     sink = _series_sink(time_series)
     try:
-        st, lp = _cut_along(robot, job, prog, o, progress, ph, sink, modal)
+        st, lp = _cut_along(robot, job, prog, o, progress, ph, sink, modal,
+                            revolutions=arrays is None)
     except BaseException:
         if sink is not None:
             sink.abort()
         raise
-    ps = _per_sample(job, prog, st, lp, modal, o)
+    whole_C = arrays is None or "compliance_world" in arrays
+    ps = _per_sample(job, prog, st, lp, modal, o, whole_C)
     summary, warnings = _summary(robot, job, prog, st, lp, ps,
                                  len(modal.at) if modal is not None else 0, placement, o)
     # what only the per-sample results and the summary needed goes before the artefact's
@@ -1460,11 +1504,11 @@ def simulate(toolpath: Toolpath, placement: Placement, robot: RobotModel, *,
     st.release_samples()
     prog.release_steps()
     modal = lp = None
-    arrays = _arrays(robot, job, prog, st, ps, placement)
+    out = _arrays(robot, job, prog, st, ps, placement, arrays)
     if time_series is True:
-        arrays.update(sink.arrays())
+        out.update(sink.arrays())
     ph.lap("post")
-    return SimulationResult(arrays, summary, job.grid, job.findings, tuple(warnings),
+    return SimulationResult(out, summary, job.grid, job.findings, tuple(warnings),
                             ph.wall, ph.cpu)
 
 

@@ -61,6 +61,15 @@ def program_toolpath(template: Toolpath, position_mm: np.ndarray, tool_axis: np.
         source=template.source)
 
 
+AT_POINTS_ARRAYS = ("move_index", "deflection_mm")
+"""What the validation's simulations return (``simulate(..., arrays=...)``): the rest of
+simulation.npz's arrays are not made (on a long program they are ~1 kB a sample)."""
+
+NOMINAL_ARRAYS = ("tcp_ideal_mm", "tool_axis", "kind", "line", "feed_mm_min", "spindle_rpm",
+                  "tcp_comp_mm", "force_mean_N", "deflection_mm")
+"""The compensation.npz arrays :func:`nominal_check` reads (a caller may drop the others)."""
+
+
 def at_points(sim_arrays: dict, n_points: int, key: str) -> np.ndarray:
     """The samples of a simulation of a :func:`program_toolpath` at its points: the last
     sample of every move (a point ends its move)."""
@@ -202,7 +211,8 @@ def machine(toolpath: Toolpath, comp_arrays: dict, placement, robot: RobotModel,
         tp = program_toolpath(toolpath, where, axis, kind, feed, rpm, line)
         res = simulate(tp, placement, robot, material=coefficients, options=options,
                        progress=None if progress is None else
-                       (lambda done, total: progress(what, done, total)))
+                       (lambda done, total: progress(what, done, total)),
+                       arrays=AT_POINTS_ARRAYS)
         if grid_out is not None:
             grid_out.append(res.grid)
         capped = int(res.summary.get("capped_chips", 0))

@@ -332,6 +332,10 @@ def write_height_png(grid, path, pixel_mm=None, title=None) -> None:
     atomic_write_bytes(path, height_png_bytes(grid, pixel_mm, title))
 
 
+PNG_MAX_PIXELS = 1000
+"""Pixels of the height map along the stock's longer side in the PNG, at most."""
+
+
 def height_png_bytes(grid, pixel_mm=None, title=None) -> bytes:
     import io
 
@@ -340,7 +344,9 @@ def height_png_bytes(grid, pixel_mm=None, title=None) -> bytes:
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    z, xs, ys = grid.height_map(pixel_mm)
+    # at most PNG_MAX_PIXELS a side: the axes are ~650 px wide, so the figure shows all
+    # the map has (a 300 mm stock at 0.1 mm voxels was a 3000 x 2000 map: 200 MB to draw)
+    z, xs, ys = grid.height_map(pixel_mm, max_pixels=PNG_MAX_PIXELS)
     fig = Figure(figsize=(7, 6), dpi=120)
     ax = fig.add_subplot(1, 1, 1)
     dx = xs[1] - xs[0] if len(xs) > 1 else grid.voxel_mm

@@ -43,6 +43,8 @@ from robomill.toolpath import Stock, StockBox, StockStl
 from . import _voxel_kernels as K
 
 DEFAULT_VOXEL_MM = 0.1
+HEIGHT_BLOCK = 1 << 18
+"""Pixels per block of :meth:`VoxelGrid.height_map` (its temporaries are this size)."""
 _ROOT_VOXELS = 1 << K.LOG1
 
 
@@ -294,13 +296,19 @@ class VoxelGrid:
         ny = max(1, int(round(ext[1] / pixel_mm)))
         xs = self.origin_mm[0] + (np.arange(nx) + 0.5) * ext[0] / nx
         ys = self.origin_mm[1] + (np.arange(ny) + 0.5) * ext[1] / ny
-        X, Y = np.meshgrid(xs, ys)
-        i = np.floor((X.ravel() - self.origin_mm[0]) / h).astype(np.int64)
-        j = np.floor((Y.ravel() - self.origin_mm[1]) / h).astype(np.int64)
-        ij = np.ascontiguousarray(np.stack([i, j], axis=1))
-        top = np.empty(len(ij), dtype=np.int64)
-        K.column_tops(self.root, self.l1, self.l2, self.lf, self.dims, ij, top)
-        z = np.where(top >= 0, self.origin_mm[2] + (top + 1) * h, np.nan).reshape(ny, nx)
+        i = np.floor((xs - self.origin_mm[0]) / h).astype(np.int64)
+        j = np.floor((ys - self.origin_mm[1]) / h).astype(np.int64)
+        z = np.empty((ny, nx))
+        rows = max(1, HEIGHT_BLOCK // nx)  # pixel rows per block: no full-size temporaries
+        for r0 in range(0, ny, rows):
+            r1 = min(r0 + rows, ny)
+            ij = np.empty(((r1 - r0) * nx, 2), dtype=np.int64)
+            ij[:, 0] = np.tile(i, r1 - r0)
+            ij[:, 1] = np.repeat(j[r0:r1], nx)
+            top = np.empty(len(ij), dtype=np.int64)
+            K.column_tops(self.root, self.l1, self.l2, self.lf, self.dims, ij, top)
+            z[r0:r1] = np.where(top >= 0, self.origin_mm[2] + (top + 1) * h,
+                                np.nan).reshape(r1 - r0, nx)
         return z, xs, ys
 
     def write_height_png(self, path, pixel_mm: float | None = None, title: str | None = None):
