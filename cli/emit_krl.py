@@ -182,6 +182,9 @@ def command(compensation: str, output: str, krl_config: str | None, base_index: 
     robot = build_robot(robot_file, L)
     prog = program_from_arrays(art.arrays, art.data, compensation)
     tool_rec = np.asarray(art.arrays["kuka_flange_T_tool"])
+    # the program holds what emit-krl reads of the arrays: the rest is not kept through
+    # the checks (on a one-hour program ~55 MB)
+    art = replace(art, arrays={})
     if np.abs(tool_rec - robot.kuka_flange_T_tool()).max() > 1e-9 and not force:
         raise InputError("the compensation's tool frame is not that of the robot model",
                          file=compensation)
@@ -205,9 +208,8 @@ def command(compensation: str, output: str, krl_config: str | None, base_index: 
     from robomill.cell import load_cell
     from robomill.place import cell_collisions
     cell = load_cell(cell_file)
-    axes_rad = np.radians(np.asarray(art.arrays["axes_deg"], float))
-    findings = list(findings) + cell_collisions(robot, cell, axes_rad,
-                                                np.asarray(art.arrays["line"]))
+    axes_rad = prog.axes_rad  # the compensation's axes_deg in radians
+    findings = list(findings) + cell_collisions(robot, cell, axes_rad, prog.line)
     findings += _stock_and_home_findings(robot, cell, cfg, job, prog, axes_rad, apt_file,
                                          art.inputs, compensation)
     errs = [f for f in findings if f.severity == "error"]

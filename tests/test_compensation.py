@@ -7,6 +7,7 @@ from a few trigonometric calls at 1e-12; the tracking IK converges to 1e-7 mm / 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -218,6 +219,23 @@ def test_track_ik_and_measures_agree_with_solve_ik(robot):
         assert abs(m.elbow_rad[i] - sol.elbow_singularity_rad) < 1e-7
         assert abs(m.shoulder_mm[i] - sol.shoulder_singularity_mm) < 1e-6
         assert np.abs(m.limit_margin_rad[i] - sol.limit_margin_rad).max() < 1e-7
+
+
+def test_pose_measures_in_blocks_equal_one_block(robot, monkeypatch):
+    """pose_measures works in blocks of poses (memory of long programs): blocks of 7 give
+    the one-block numbers bit for bit."""
+    from robomill.compensate import compensation as comp_mod
+    rng = np.random.default_rng(6)
+    axes = np.column_stack([rng.uniform(-1.5, 1.5, 30), rng.uniform(-2.0, -0.5, 30),
+                            rng.uniform(0.3, 2.0, 30), rng.uniform(-3, 3, 30),
+                            rng.uniform(-1.8, 1.8, 30), rng.uniform(-3, 3, 30)])
+    whole = pose_measures(robot, axes)
+    monkeypatch.setattr(comp_mod, "_MEASURE_BLOCK", 7)
+    parts = pose_measures(robot, axes)
+    for f in dataclasses.fields(whole):
+        a, b = getattr(whole, f.name), getattr(parts, f.name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), f.name
+    assert len(set(whole.status.tolist())) > 1  # poses of several configurations
 
 
 def test_track_ik_reports_unreachable(robot):

@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -443,10 +443,23 @@ class PoseMeasures:
     shoulder_mm: np.ndarray
 
 
+_MEASURE_BLOCK = 16384  # poses per block of pose_measures' forward kinematics
+
+
 def pose_measures(robot: RobotModel, axes_rad: np.ndarray) -> PoseMeasures:
     """Vectorised status, turn, margins and singularity distances (robomill.ik's
-    definitions; tests/test_compensation.py checks them against ``solve_ik``)."""
+    definitions; tests/test_compensation.py checks them against ``solve_ik``), in blocks
+    of poses (each pose computed alone: the blocks give the whole array's numbers)."""
     a = np.asarray(axes_rad, dtype=np.float64).reshape(-1, 6)
+    if len(a) <= _MEASURE_BLOCK:
+        return _pose_measures(robot, a)
+    parts = [_pose_measures(robot, a[b0:b0 + _MEASURE_BLOCK])
+             for b0 in range(0, len(a), _MEASURE_BLOCK)]
+    return PoseMeasures(*(np.concatenate([getattr(p, f.name) for p in parts])
+                          for f in fields(PoseMeasures)))
+
+
+def _pose_measures(robot: RobotModel, a: np.ndarray) -> PoseMeasures:
     q = robot.q_from_axes(a)
     fr = robot.description.frames
     T = robot.fk_batch(q) if len(a) else np.zeros((0, 4, 4))

@@ -1496,6 +1496,7 @@ def check_krl_program(robot, prog: KrlProgram, limits=None, *, max_step_mm: floa
             rel = np.transpose(W[:-1, :3, :3], (0, 2, 1)) @ W[1:, :3, :3]
         relv = np.where(np.isfinite(rel), rel, 0.0)
         seg_ang[1:] = np.linalg.norm(log_rotation(relv), axis=1)
+        del rel, relv  # (n, 3, 3) each: not held through the tracking below
         seg_len[~prev_ok] = 0.0
         seg_ang[~prev_ok] = 0.0
     n_inner = np.where(is_cp & prev_ok, np.maximum(
@@ -1520,10 +1521,13 @@ def check_krl_program(robot, prog: KrlProgram, limits=None, *, max_step_mm: floa
         S[inner, :3, 3] = a[:, :3, 3] + t[:, None] * (b[:, :3, 3] - a[:, :3, 3])
         w = log_rotation(np.transpose(a[:, :3, :3], (0, 2, 1)) @ b[:, :3, :3])
         S[inner, :3, :3] = a[:, :3, :3] @ Rotation.from_rotvec(w * t[:, None]).as_matrix()
+        del a, b, w
     sample_ok = good[owner] if m else np.zeros(0, dtype=bool)
     Tm = np.full((m, 4, 4), np.nan)          # world_T_model_tcp of every sample
     if sample_ok.any():
         Tm[sample_ok] = S[sample_ok] @ tool_to_model[fr[owner[sample_ok]]]
+    p_cmd = S[:, :3, 3].copy()  # the program TCP of every sample; the poses go here
+    del S, W
 
     # -- configurations: PTP by S and T, CP continuously ---------------------------------
     axes = np.full((m, 6), np.nan)
@@ -1581,7 +1585,6 @@ def check_krl_program(robot, prog: KrlProgram, limits=None, *, max_step_mm: floa
         group[1:] = np.cumsum(change)
     key = group[owner] if m else np.zeros(0, dtype=np.int64)
     vel_mm = np.where(is_cp[owner], 1000.0 * vel[owner], np.inf) if m else np.zeros(0)
-    p_cmd = S[:, :3, 3]
     run_start = np.flatnonzero(~is_cp) if n else np.zeros(0, dtype=np.int64)
     bounds = [int(target_sample[r]) for r in run_start] + [m]
     if not bounds or bounds[0] != 0:

@@ -30,7 +30,7 @@ import html
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -89,6 +89,16 @@ def _optional_json(path: Path) -> dict | None:
     return doc
 
 
+REPORT_ARRAYS = (
+    frozenset(("revolution_time_s", "revolution_force_min_N", "revolution_force_max_N",
+               "revolution_force_peak_N", "engagement_time_s", "engagement_force_N",
+               "first_engagement_s", "path_s_mm", "tcp_ideal_mm", "deflection_mm", "kind",
+               "line", "world_T_workpiece", "spindle_rpm", "sample_time_s", "force_mean_N")),
+    frozenset(("path_s_mm", "residual_mm", "axes_deg", "kind", "line", "world_T_workpiece")))
+"""The arrays of simulation.npz and of compensation.npz that the report draws (the others
+are checked when read, then dropped)."""
+
+
 def read_run(folder: str | Path, *, force: bool = False) -> RunArtefacts:
     """Read a run folder's artefacts. A missing or foreign artefact is an
     :class:`InputError`/:class:`ArtefactError` naming the file; one made from another
@@ -118,6 +128,10 @@ def read_run(folder: str | Path, *, force: bool = False) -> RunArtefacts:
         missing = [k for k in keys if k not in art.arrays]
         if missing:
             raise ArtefactError(f"lacks the arrays {', '.join(missing)}", file=str(d / name))
+    # only the arrays the sections draw are held while the figures are made (a one-hour
+    # program's simulation.npz is ~1 kB a sample, most of it C(q) and the world copies)
+    si = replace(si, arrays={k: v for k, v in si.arrays.items() if k in REPORT_ARRAYS[0]})
+    co = replace(co, arrays={k: v for k, v in co.arrays.items() if k in REPORT_ARRAYS[1]})
     run_summary = _optional_json(d / "run.json")
     sim_summary = _optional_json(d / "simulation.json")
     pngs = {}
