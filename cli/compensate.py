@@ -4,6 +4,7 @@ check every compensated pose, write compensation.npz."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from importlib import resources
 
 import click
@@ -131,6 +132,9 @@ def command(simulation: str, output: str, iterations: int, tol_mm: float, step_m
     check_finite_arrays(art.arrays, stage="simulate", artefact=simulation,
                         found_by="compensate")
     path = path_from_arrays(art.arrays, robot, source=simulation)
+    # the path holds what compensate reads: the rest of simulation.npz (C(q), the world
+    # copies, the per-revolution rows: ~0.7 kB a sample) is not kept through it
+    art = replace(art, arrays={})
     _check_speeds(path, simulation)
     path = resample(path, step_mm)
     limits = SafetyLimits()
