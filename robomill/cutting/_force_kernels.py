@@ -196,7 +196,7 @@ def segment_forces_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot,
     return _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip, phi0,
                         dphi, coeffs, h_min, ds_map, mode, out_force, out_torque, out_flute,
                         out_phi, no_moment, False, False, i0, i0, np.zeros((1, 1, 2)),
-                        np.zeros((1, 1), np.int64), 0, False, 0.0, math.inf, i0)
+                        np.zeros((1, 1), np.int64), 0, False, 0.0, math.inf, i0, None)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -209,14 +209,14 @@ def segment_wrench_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot,
     return _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip, phi0,
                         dphi, coeffs, h_min, ds_map, mode, out_force, out_torque, out_flute,
                         out_phi, out_moment, True, False, i0, i0, np.zeros((1, 1, 2)),
-                        np.zeros((1, 1), np.int64), 0, False, 0.0, math.inf, i0)
+                        np.zeros((1, 1), np.int64), 0, False, 0.0, math.inf, i0, None)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def segment_surface_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
                            phi0, dphi, coeffs, h_min, ds_map, mode, out_force, out_torque,
                            out_flute, out_phi, out_moment, want_moment, seg_id, pred, surf_h,
-                           surf_t, stamp0, use_prev, delay, h_max, n_capped):
+                           surf_t, stamp0, use_prev, delay, h_max, n_capped, sel=None):
     """As :func:`segment_wrench_kernel` (``want_moment``: also the moment), with the chip
     measured against the surface that the earlier teeth left (*surface memory*).
 
@@ -248,18 +248,118 @@ def segment_surface_kernel(seg, s_bins, flute, material, row_any, v_trans, v_rot
     Unlike the other kernels this one does not skip rows of ``seg`` whose s bins hold no
     material (``row_any``): the caller passes only segments that touch a row with material
     (the simulation's loop compacts the table per engagement map), so the check would be
-    repeated for every segment at every step (about 15 % of the kernel's time)."""
+    repeated for every segment at every step (about 15 % of the kernel's time).
+
+    sel (1 + n_seg,) int64          optional: run on a selection of the rows of ``seg``
+                                    only, in its order: ``sel[0]`` rows, ``sel[1 + ii] =
+                                    2 * row + known``, ``known`` telling that the row lies
+                                    on material in every cell it can look up at every one
+                                    of these steps (its engagement test is then skipped).
+                                    From :func:`classify_segments` (``MODE_LENGTH``), which
+                                    drops only segments that the plain test skips at every
+                                    step before touching anything: the results are bit for
+                                    bit those without ``sel``."""
     # literal flags: numba compiles a core for each with the other branches pruned (a
-    # runtime flag in the segment loop costs about half the kernel's time)
+    # runtime flag in the segment loop costs about half the kernel's time); so it does for
+    # sel None or not
     if want_moment:
         return _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
                             phi0, dphi, coeffs, h_min, ds_map, mode, out_force, out_torque,
                             out_flute, out_phi, out_moment, True, True, seg_id, pred, surf_h,
-                            surf_t, stamp0, use_prev, delay, h_max, n_capped)
+                            surf_t, stamp0, use_prev, delay, h_max, n_capped, sel)
     return _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip, phi0,
                         dphi, coeffs, h_min, ds_map, mode, out_force, out_torque, out_flute,
                         out_phi, out_moment, False, True, seg_id, pred, surf_h, surf_t,
-                        stamp0, use_prev, delay, h_max, n_capped)
+                        stamp0, use_prev, delay, h_max, n_capped, sel)
+
+
+@njit(cache=True, nogil=True)
+def map_prefix_counts(material, pref, j_lo, j_hi):
+    """pref[a, j] = the material cells of row j in angle bins 0 .. a - 1, for the rows
+    j_lo <= j <= j_hi (pref (n_angle + 1, n_s) int32; other rows are not written), for
+    :func:`classify_segments`."""
+    n_a = material.shape[0]
+    for j in range(j_lo, j_hi + 1):
+        pref[0, j] = 0
+    for a in range(n_a):  # contiguous rows: vectorised
+        for j in range(j_lo, j_hi + 1):
+            pref[a + 1, j] = pref[a, j] + material[a, j]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _cyclic_count(pref, j, k0, n, n_a, j_lo, j_hi):
+    """Material cells of row j in the n (<= n_a) angle bins k0, k0 + 1, ... (mod n_a);
+    rows outside j_lo .. j_hi hold none."""
+    if j < j_lo or j > j_hi:
+        return 0
+    k = k0 % n_a
+    if k < 0:
+        k += n_a
+    e = k + n
+    if e <= n_a:
+        return pref[e, j] - pref[k, j]
+    return pref[n_a, j] - pref[k, j] + pref[e - n_a, j]
+
+
+# a margin in angle bins around the angles a segment visits: far above the rounding of the
+# kernel's angles (its spindle angle accumulates one rounding per step, ~1e-15 rad), far
+# below a bin
+CLASSIFY_MARGIN_BINS = 1e-6
+
+
+@njit(cache=True, nogil=True)
+def classify_segments(seg, s_bins, n_act, pref, j_lo, j_hi, n_s, phi0, dphi, n_steps, sel):
+    """Which rows of ``seg[:n_act]`` the length rule (``MODE_LENGTH``) can find on material
+    in the ``n_steps`` time steps from spindle angle ``phi0`` (the angle the kernel
+    evaluates at the first of them; ``dphi`` per step), given the map's prefix counts
+    ``pref`` (:func:`map_prefix_counts`, rows ``j_lo .. j_hi``: the others hold no
+    material). Writes the selection for :func:`segment_surface_kernel` to ``sel``
+    (``sel[0]`` rows kept, in order; ``sel[1 + ii] = 2 * row + known``, known: all the
+    cells that the row can look up hold material).
+
+    A segment whose angle span is below one bin (|du| < 1) and whose s bins j0, j1 are at
+    most one apart is a "short" segment at every step: the kernel looks up the (at most
+    2 x 2) cells (k, j0), (kb, j0), (k, j1), (kb, j1) with k = floor(ua) and kb =
+    floor(ua + du) (mod n_angle). Over the steps, ua falls from ua0 by one step's angle per
+    step, so k and kb stay in the bins of [ua0 - travel + min(0, du), ua0 + max(0, du)],
+    widened by ``CLASSIFY_MARGIN_BINS``. If none of those cells of rows j0 and j1 hold
+    material the kernel skips the segment at every step (before its chip or surface
+    memory): dropped. If all do (and j1 < n_s) every step takes the all-material branch:
+    ``known``. Anything else, or a longer segment, is kept for the plain test."""
+    n_a = pref.shape[0] - 1
+    ang_scale = n_a / TWO_PI
+    travel = (n_steps - 1) * dphi * ang_scale
+    phi_w = phi0 % TWO_PI
+    n_sel = 0
+    lim = 1.0 - 2.0 * CLASSIFY_MARGIN_BINS
+    for i in range(n_act):
+        j0 = s_bins[i, 0]
+        j1 = s_bins[i, 1]
+        du = seg[i, C_DTH] * ang_scale
+        if not (du < lim and du > -lim and j1 - j0 <= 1):
+            n_sel += 1
+            sel[n_sel] = 2 * i
+            continue
+        ua0 = (seg[i, C_TH0] - phi_w) * ang_scale
+        lo = ua0 - travel + min(0.0, du) - CLASSIFY_MARGIN_BINS
+        hi = ua0 + max(0.0, du) + CLASSIFY_MARGIN_BINS
+        klo = int(math.floor(lo))
+        n = int(math.floor(hi)) - klo + 1
+        if n > n_a:
+            n = n_a
+        c0 = _cyclic_count(pref, j0, klo, n, n_a, j_lo, j_hi)
+        if j1 == j0:
+            c1 = c0
+        elif j1 < n_s:
+            c1 = _cyclic_count(pref, j1, klo, n, n_a, j_lo, j_hi)
+        else:
+            c1 = -1  # cells beyond the map: no material, never all
+        if c0 == 0 and c1 <= 0:
+            continue
+        n_sel += 1
+        sel[n_sel] = 2 * i + (c0 == n and c1 == n)
+    sel[0] = n_sel
+    return n_sel
 
 
 def surface_predecessors(flute: np.ndarray, n_flutes: int) -> np.ndarray:
@@ -280,7 +380,7 @@ def surface_predecessors(flute: np.ndarray, n_flutes: int) -> np.ndarray:
 def _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip, phi0, dphi,
                  coeffs, h_min, ds_map, mode, out_force, out_torque, out_flute, out_phi,
                  out_moment, want_moment, mem, seg_id, pred, surf_h, surf_t, stamp0, use_prev,
-                 delay, h_max, n_capped):
+                 delay, h_max, n_capped, sel):
     n_steps = out_force.shape[0]
     n_seg = seg.shape[0]
     n_angle = material.shape[0]
@@ -301,6 +401,9 @@ def _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
     d_frac = delay - d_int
     has_b = d_frac > 0.0
     nb = surf_t.shape[0]
+    n_it = n_seg
+    if sel is not None:  # a selection of the rows (segment_surface_kernel)
+        n_it = sel[0]
     for step in range(n_steps):
         phi = (phi_base + step * dphi) % TWO_PI
         # the surface memory's rows: this step's, and the one (two) a tooth period back
@@ -335,7 +438,14 @@ def _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
         ax = 0.0
         ay = 0.0
         az = 0.0
-        for i in range(n_seg):
+        for ii in range(n_it):
+            if sel is not None:
+                v = sel[1 + ii]
+                i = v >> 1
+                known = (v & 1) == 1
+            else:
+                i = ii
+                known = False
             j0 = s_bins[i, 0]
             j1 = s_bins[i, 1]
             if j0 < 0:
@@ -380,34 +490,39 @@ def _forces_core(seg, s_bins, flute, material, row_any, v_trans, v_rot, dt_chip,
                 w = 1.0
                 wh = h
             else:
-                a = seg[i, C_TH0] - phi
-                if a < 0.0:
-                    a += TWO_PI
-                ua = a * ang_scale
-                du = seg[i, C_DTH] * ang_scale
-                k = int(ua)
-                ub = ua + du
-                kb = int(ub) if ub >= 0.0 else int(math.floor(ub))
-                # the (at most 2 x 2) cells around a short segment: none on material ->
-                # skip; all on material -> no walk needed
-                all_in = False
-                if kb - k <= 1 and k - kb <= 1 and j1 - j0 <= 1:
-                    # as _material, without its branches: 0 <= j0 < n_s (skipped above
-                    # otherwise), k in [0, n_angle] and kb within one bin of it, so one
-                    # wrap each (booleans as 0/1); bitwise | and & keep it branch-free
-                    kw = k - n_angle * (k >= n_angle)
-                    kbw = kb + n_angle * (kb < 0) - n_angle * (kb >= n_angle)
-                    m00 = material[kw, j0]
-                    m10 = material[kbw, j0]
-                    if j1 < n_s:
-                        m01 = material[kw, j1]
-                        m11 = material[kbw, j1]
-                    else:
-                        m01 = False
-                        m11 = False
-                    if not (m00 | m10 | m01 | m11):
-                        continue
-                    all_in = m00 & m10 & m01 & m11
+                if known:  # on material in every cell it can look up (classified)
+                    all_in = True
+                    ua = 0.0
+                    du = 0.0
+                else:
+                    a = seg[i, C_TH0] - phi
+                    if a < 0.0:
+                        a += TWO_PI
+                    ua = a * ang_scale
+                    du = seg[i, C_DTH] * ang_scale
+                    k = int(ua)
+                    ub = ua + du
+                    kb = int(ub) if ub >= 0.0 else int(math.floor(ub))
+                    # the (at most 2 x 2) cells around a short segment: none on material ->
+                    # skip; all on material -> no walk needed
+                    all_in = False
+                    if kb - k <= 1 and k - kb <= 1 and j1 - j0 <= 1:
+                        # as _material, without its branches: 0 <= j0 < n_s (skipped above
+                        # otherwise), k in [0, n_angle] and kb within one bin of it, so one
+                        # wrap each (booleans as 0/1); bitwise | and & keep it branch-free
+                        kw = k - n_angle * (k >= n_angle)
+                        kbw = kb + n_angle * (kb < 0) - n_angle * (kb >= n_angle)
+                        m00 = material[kw, j0]
+                        m10 = material[kbw, j0]
+                        if j1 < n_s:
+                            m01 = material[kw, j1]
+                            m11 = material[kbw, j1]
+                        else:
+                            m01 = False
+                            m11 = False
+                        if not (m00 | m10 | m01 | m11):
+                            continue
+                        all_in = m00 & m10 & m01 & m11
                 ha = dt_chip * (seg[i, C_DA] * vx + seg[i, C_DA + 1] * vy
                                 + seg[i, C_DA + 2] * vz + seg[i, C_RXDA] * wx
                                 + seg[i, C_RXDA + 1] * wy + seg[i, C_RXDA + 2] * wz)

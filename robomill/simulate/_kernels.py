@@ -41,9 +41,17 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
-from robomill.cutting import segment_forces_kernel, segment_surface_kernel, segment_wrench_kernel
+from robomill.cutting import (
+    MODE_LENGTH,
+    classify_segments,
+    map_prefix_counts,
+    segment_forces_kernel,
+    segment_surface_kernel,
+    segment_wrench_kernel,
+)
 from robomill.robot import modal_step
 
 # state_i slots
@@ -57,6 +65,9 @@ CHIP_NONE = 0
 CHIP_VELOCITY = 1
 CHIP_REGENERATIVE = 2   # one-period chip + surface memory (the default)
 CHIP_ONE_PERIOD = 3     # u(t) - u(t - T) only: the chip against the previous tooth
+
+CLASSIFY_BLOCK = 16
+"""Time steps per classification of the segments (``run_chunk``); 0: the plain test."""
 
 
 @njit(cache=True)
@@ -95,14 +106,24 @@ def run_chunk(maps, k0, n_force, R_wt, R_pt, v_tool, w_tool, dt_chip, tab_idx, m
               out_force, out_moment, out_phi, out_u,
               row_any, vt, vr, f1, tq1, fl1, ph1, m1, wrench, tmp,
               seg_c, sb_c, fl_c, r_seg, r_c, seg_force, pred, surf_h, surf_t, id_c,
-              h_max, n_capped):
+              h_max, n_capped, block=CLASSIFY_BLOCK):
     """Run the time steps of volume steps ``k0 .. k0 + len(maps) - 1`` (see the module
     docstring). ``R_wt[k]``: world_R_tool, ``R_pt[k]``: workpiece_R_tool. Outputs are
     written from time index ``state_i[I_T]``: force and moment in workpiece axes, the
-    spindle angle, and (dynamics) the TCP twist displacement in world axes."""
+    spindle angle, and (dynamics) the TCP twist displacement in world axes.
+
+    With the regenerative chip and the length rule the segments are classified every
+    ``block`` time steps (``classify_segments``: those that cannot touch material in the
+    block dropped, those on material in every cell they can look up marked) and the
+    force kernel runs on that selection (``segment_surface_kernel``'s ``sel``): the same
+    numbers bit for bit as the plain test at every step, which ``block=0`` runs."""
     nk = maps.shape[0]
     n_s = maps.shape[2]
     n_a = maps.shape[1]
+    fast = chip_mode == CHIP_REGENERATIVE and mode == MODE_LENGTH and block > 0
+    # the classification's buffers (once per call, outside the loops)
+    sel = np.zeros(seg.shape[0] + 1 if fast else 1, np.int64)
+    pref = np.empty((n_a + 1 if fast else 1, n_s if fast else 1), np.int32)
     t = state_i[I_T]
     cur = state_i[I_MODEL]
     nh = state_i[I_HIST]
@@ -175,7 +196,19 @@ def run_chunk(maps, k0, n_force, R_wt, R_pt, v_tool, w_tool, dt_chip, tab_idx, m
         idc = id_c[:n_act]
         out_fl = fl1
         ti = tab_idx[k]
+        j_lo = 0
+        j_hi = -1
+        if fast and n_act > 0:  # the angle prefix counts of the rows with material
+            while not row_any[j_lo]:
+                j_lo += 1
+            j_hi = n_s - 1
+            while not row_any[j_hi]:
+                j_hi -= 1
+            map_prefix_counts(mat, pref, j_lo, j_hi)
         for step in range(n):
+            if fast and step % block == 0:
+                classify_segments(sg, sb, n_act, pref, j_lo, j_hi, n_s, phi, dphi,
+                                  min(block, n - step), sel)
             for c in range(3):
                 vt[0, c] = v_tool[k, c]
                 vr[0, c] = w_tool[k, c]
@@ -208,7 +241,13 @@ def run_chunk(maps, k0, n_force, R_wt, R_pt, v_tool, w_tool, dt_chip, tab_idx, m
                 for c in range(3):
                     vt[0, c] += R_wt[k, 0, c] * tv[0] + R_wt[k, 1, c] * tv[1] + R_wt[k, 2, c] * tv[2]
                     vr[0, c] += R_wt[k, 0, c] * tv[3] + R_wt[k, 1, c] * tv[4] + R_wt[k, 2, c] * tv[5]
-            if chip_mode == CHIP_REGENERATIVE:
+            if fast:
+                # the regenerative chip's pass (below) on the block's selection
+                nxt = segment_surface_kernel(
+                    sg, sb, fl, mat, row_any, vt, vr, dt_chip[k], phi, dphi, coeffs, h_min,
+                    ds, mode, f1, tq1, out_fl, ph1, m1, with_moment, idc, pred, surf_h,
+                    surf_t, stamp, full, delay, h_max, n_capped, sel)
+            elif chip_mode == CHIP_REGENERATIVE:
                 # the same pass with the chip against the surface the earlier teeth left
                 nxt = segment_surface_kernel(sg, sb, fl, mat, row_any, vt, vr, dt_chip[k],
                                              phi, dphi, coeffs, h_min, ds, mode, f1, tq1,
