@@ -1,5 +1,5 @@
 """Benchmark of the simulation's time loop alone (``robomill/simulate/_kernels.run_chunk``):
-the flute segments classified every ``block`` time steps (the default, 16) against the
+the flute segments classified every ``block`` time steps (the simulation's 16) against the
 plain per-step engagement test (``block=0``), on the same chunks of a real run.
 
 Simulates the job once (bench_simulate.py's fixed placement, the default options) and
@@ -86,8 +86,9 @@ def main() -> None:
             ref = None
             for b in blocks:
                 a2, k2 = copy.deepcopy(a), copy.deepcopy(k)
+                k2["block"] = b
                 t0 = time.perf_counter()
-                SK.run_chunk(*a2, **k2, block=b)
+                SK.run_chunk(*a2, **k2)
                 dt = time.perf_counter() - t0
                 if r:
                     best[b][ci] = min(best[b][ci], dt)

@@ -67,7 +67,8 @@ CHIP_REGENERATIVE = 2   # one-period chip + surface memory (the default)
 CHIP_ONE_PERIOD = 3     # u(t) - u(t - T) only: the chip against the previous tooth
 
 CLASSIFY_BLOCK = 16
-"""Time steps per classification of the segments (``run_chunk``); 0: the plain test."""
+"""Time steps per classification of the segments (``run_chunk``'s ``block``; 0: the plain
+test). Callers pass it explicitly: one compiled signature for all of them."""
 
 
 @njit(cache=True)
@@ -106,7 +107,7 @@ def run_chunk(maps, k0, n_force, R_wt, R_pt, v_tool, w_tool, dt_chip, tab_idx, m
               out_force, out_moment, out_phi, out_u,
               row_any, vt, vr, f1, tq1, fl1, ph1, m1, wrench, tmp,
               seg_c, sb_c, fl_c, r_seg, r_c, seg_force, pred, surf_h, surf_t, id_c,
-              h_max, n_capped, block=CLASSIFY_BLOCK):
+              h_max, n_capped, block):
     """Run the time steps of volume steps ``k0 .. k0 + len(maps) - 1`` (see the module
     docstring). ``R_wt[k]``: world_R_tool, ``R_pt[k]``: workpiece_R_tool. Outputs are
     written from time index ``state_i[I_T]``: force and moment in workpiece axes, the

@@ -145,7 +145,8 @@ def steady_cut(fm: ForceModel, material: np.ndarray, rpm: float, feed_mm_tooth: 
         r_c=np.zeros((nseg, 3)), seg_force=np.zeros((1, nseg, 3)),
         pred=surface_predecessors(fm._flute, z),  # noqa: SLF001
         surf_h=np.zeros((nb, nseg, 2)), surf_t=np.full((nb, nseg), -1, np.int64),
-        id_c=np.zeros(nseg, np.int64), h_max=h_max, n_capped=n_capped)
+        id_c=np.zeros(nseg, np.int64), h_max=h_max, n_capped=n_capped,
+        block=SK.CLASSIFY_BLOCK)
     return SteadyCut(out_u, out_force, out_phi, delay, float(feed_mm_tooth),
                      int(n_capped[0]))
 

@@ -1231,7 +1231,7 @@ def _cut_along(robot: RobotModel, job: _Job, prog: _Program, o: SimulationOption
                              chip_mode, lp.delay, lp.hist, lp.state_i, lp.state_f, lp.eta,
                              lp.deta, lp.tw, lp.tv, buf_force, buf_moment, buf_phi, buf_u,
                              **lp.scratch, **lp.surface, h_max=job.shape.radius_mm,
-                             n_capped=lp.n_capped)
+                             n_capped=lp.n_capped, block=SK.CLASSIFY_BLOCK)
             ph.lap("time_loop")
             if mt:
                 u_p3 = stats.displacement(t, F, M, u)
