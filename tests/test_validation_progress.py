@@ -49,7 +49,9 @@ def test_the_walls_stock_is_the_voxels_machine_toolpath_leaves(monkeypatch):
     machine_toolpath (removal and engagement maps) leaves, at two voxel sizes."""
     from robomill.process import resolve_cutters, stock_grid
     from robomill.process import process, remove_steps
+    from robomill.simulate.simulation import move_pieces
     from robomill.simulate.validation import cut_stock
+    from robomill.stock import EngagementConfig
     monkeypatch.setattr(process, "REMOVE_ROWS", 50)
     from robomill.stock import machine_toolpath
     tp = two_cuts()
@@ -62,6 +64,14 @@ def test_the_walls_stock_is_the_voxels_machine_toolpath_leaves(monkeypatch):
         assert a.removed_voxels == b.removed_voxels > 0
         np.testing.assert_array_equal(a.to_dense(), b.to_dense())
         assert len(calls) > 2 and calls[-1][0] == calls[-1][1]
+        # planned in pieces of moves (~40 volume steps each): the same voxels
+        d, calls = stock_grid(tp, voxel), []
+        cut_stock(d, tp, shape, progress=lambda d_, n: calls.append((d_, n)), piece_steps=40)
+        assert len(move_pieces(tp, EngagementConfig().step_mm(voxel), shape.flute_length_mm,
+                               40)) > 3
+        np.testing.assert_array_equal(a.to_dense(), d.to_dense())
+        done = [x for x, _ in calls]
+        assert done == sorted(done) and np.isclose(done[-1], calls[-1][1])
         # per step (design's shank check): machine_toolpath's removed volumes exactly
         np.testing.assert_array_equal(remove_steps(c, shape, mach.steps),
                                       mach.stats.removed_mm3)

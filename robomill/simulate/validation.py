@@ -444,18 +444,32 @@ def _boundary(grid, start: np.ndarray, direction: np.ndarray, span_mm: float,
     return out
 
 
-def cut_stock(grid, toolpath: Toolpath, shape, progress=None) -> None:
+def cut_stock(grid, toolpath: Toolpath, shape, progress=None,
+              piece_steps: int | None = None) -> None:
     """Machine ``toolpath`` (one tool, ``shape``) out of ``grid``: the volume steps of
     :func:`robomill.stock.machine_toolpath` and its sweep removal
     (:func:`robomill.process.remove_steps`), without the engagement maps that
     machine_toolpath also computes (the walls only need the stock: the same voxels,
-    tested). ``progress(done, total)`` in volume steps."""
+    tested). The steps are planned for one piece of moves at a time
+    (:func:`robomill.simulate.simulation.move_pieces`, ``piece_steps`` volume steps about,
+    default the simulation's): each move is planned alone, so these are the whole
+    program's steps in its order, and the plan (~300 B a volume step) is held for one piece
+    only. ``progress(done, total)`` in moves (done fractional within a piece)."""
     from robomill.process import remove_steps
     from robomill.stock import EngagementConfig, plan_steps
+    from .simulation import PIECE_STEPS, _POINT_FIELDS, move_pieces
     cfg = EngagementConfig()
-    steps = plan_steps(toolpath, cfg.step_mm(grid.voxel_mm), [shape.flute_length_mm],
-                       cfg.rapid_mm_min)
-    remove_steps(grid, shape, steps, progress)
+    step = cfg.step_mm(grid.voxel_mm)
+    n = len(toolpath)
+    pieces = move_pieces(toolpath, step, shape.flute_length_mm,
+                         PIECE_STEPS if piece_steps is None else piece_steps)
+    for a, b in pieces:
+        sub = toolpath if (a == 1 and b >= n) else dataclasses.replace(
+            toolpath, **{f: getattr(toolpath, f)[a - 1:b] for f in _POINT_FIELDS})
+        steps = plan_steps(sub, step, [shape.flute_length_mm], cfg.rapid_mm_min)
+        remove_steps(grid, shape, steps, None if progress is None else
+                     (lambda d, m, a=a, b=b: progress(a - 1 + (b - a) * d / max(m, 1),
+                                                      max(n - 1, 1))))
 
 
 def machined_stock(toolpath: Toolpath, position_mm: np.ndarray, axis: np.ndarray,
