@@ -162,6 +162,8 @@ def test_only_the_asked_arrays_are_made_with_the_same_numbers(robot, monkeypatch
     assert np.abs(whole.arrays["deflection_static_mm"]).max() > 1e-4  # a real deflection
     with pytest.raises(ValueError, match="no per-sample simulation array"):
         simulate(tp, PLACE, robot, options=opts, arrays=("force_N",))
+    with pytest.raises(ValueError, match="cell_world_T_base"):  # PLACE is not in a cell
+        simulate(tp, PLACE, robot, options=opts, arrays=("cell_world_T_base",))
 
 
 def test_the_asked_arrays_name_every_array_of_the_artefact(robot):

@@ -669,13 +669,18 @@ _POINT_FIELDS = ("position_mm", "tool_axis", "kind", "feed_mm_min", "spindle_rpm
                  "spindle_dir", "tool_index", "line", "origin")
 
 
+def piece_program(tp: Toolpath, a: int, b: int) -> Toolpath:
+    """The moves a .. b - 1 of ``tp`` as a program of their own (its points a - 1 .. b - 1;
+    ``tp`` itself when that is all of it): a piece of :func:`move_pieces`."""
+    return tp if (a == 1 and b >= len(tp)) else dataclasses.replace(
+        tp, **{f: getattr(tp, f)[a - 1:b] for f in _POINT_FIELDS})
+
+
 def _plan_piece(job: _Job, a: int, b: int):
     """The volume steps of moves a .. b - 1 (:func:`robomill.stock.plan_steps` of the
     points a - 1 .. b - 1: each move is planned alone, so these are the whole program's
     steps of those moves), ``move`` numbered in the whole program."""
-    tp = job.tp
-    sub = tp if (a == 1 and b >= len(tp)) else dataclasses.replace(
-        tp, **{f: getattr(tp, f)[a - 1:b] for f in _POINT_FIELDS})
+    sub = piece_program(job.tp, a, b)
     steps = plan_steps(sub, job.cfg.step_mm(job.grid.voxel_mm), [job.shape.flute_length_mm],
                        job.cfg.rapid_mm_min)
     if a > 1:
@@ -1473,8 +1478,10 @@ def simulate(toolpath: Toolpath, placement: Placement, robot: RobotModel, *,
     """
     o = options
     if arrays is not None:
-        unknown = sorted(set(arrays) - set(SAMPLE_ARRAYS) - {"cell_world_T_workpiece",
-                                                              "cell_world_T_base"})
+        cell = {"cell_world_T_workpiece", "cell_world_T_base"}
+        if placement.world_T_base is None:
+            cell = set()  # the cell frames exist only for a placement in a cell
+        unknown = sorted(set(arrays) - set(SAMPLE_ARRAYS) - cell)
         if unknown:
             raise ValueError(f"no per-sample simulation array {unknown}")
     ph = _Phases()

@@ -457,16 +457,14 @@ def cut_stock(grid, toolpath: Toolpath, shape, progress=None,
     only. ``progress(done, total)`` in moves (done fractional within a piece)."""
     from robomill.process import remove_steps
     from robomill.stock import EngagementConfig, plan_steps
-    from .simulation import PIECE_STEPS, _POINT_FIELDS, move_pieces
+    from .simulation import PIECE_STEPS, move_pieces, piece_program
     cfg = EngagementConfig()
     step = cfg.step_mm(grid.voxel_mm)
     n = len(toolpath)
     pieces = move_pieces(toolpath, step, shape.flute_length_mm,
                          PIECE_STEPS if piece_steps is None else piece_steps)
     for a, b in pieces:
-        sub = toolpath if (a == 1 and b >= n) else dataclasses.replace(
-            toolpath, **{f: getattr(toolpath, f)[a - 1:b] for f in _POINT_FIELDS})
-        steps = plan_steps(sub, step, [shape.flute_length_mm], cfg.rapid_mm_min)
+        steps = plan_steps(piece_program(toolpath, a, b), step, [shape.flute_length_mm], cfg.rapid_mm_min)
         remove_steps(grid, shape, steps, None if progress is None else
                      (lambda d, m, a=a, b=b: progress(a - 1 + (b - a) * d / max(m, 1),
                                                       max(n - 1, 1))))
