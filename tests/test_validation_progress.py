@@ -45,14 +45,15 @@ def test_the_nominal_check_reports_every_pass_and_gives_the_same_numbers():
 
 
 def test_the_walls_stock_is_the_voxels_machine_toolpath_leaves(monkeypatch):
-    """cut_stock (the sweep removal alone, in blocks) leaves exactly the voxels that
-    machine_toolpath (removal and engagement maps) leaves, at two voxel sizes."""
+    """cut_stock (the sweep removal alone, in blocks, one sweep per move that does not turn
+    the axis) leaves exactly the voxels that machine_toolpath (removal and engagement maps,
+    in half-voxel volume steps) leaves, at two voxel sizes."""
     from robomill.process import resolve_cutters, stock_grid
     from robomill.process import process, remove_steps
     from robomill.simulate.simulation import move_pieces
     from robomill.simulate.validation import cut_stock
     from robomill.stock import EngagementConfig
-    monkeypatch.setattr(process, "REMOVE_ROWS", 50)
+    monkeypatch.setattr(process, "REMOVE_ROWS", 8)  # several blocks of whole-move sweeps
     from robomill.stock import machine_toolpath
     tp = two_cuts()
     shape = resolve_cutters(tp).shapes[0]
@@ -75,3 +76,47 @@ def test_the_walls_stock_is_the_voxels_machine_toolpath_leaves(monkeypatch):
         # per step (design's shank check): machine_toolpath's removed volumes exactly
         np.testing.assert_array_equal(remove_steps(c, shape, mach.steps),
                                       mach.stats.removed_mm3)
+
+
+def test_one_sweep_per_translation_removes_what_the_volume_steps_remove():
+    """The walls' stock swept once per move (cut_stock's default) against the same path in
+    half-voxel volume steps (whole_translations=False, the simulation's steps): a path of
+    0.3 mm points pushed off its line by a deflection-like noise of up to 0.05 mm in x, y
+    and z (as the validation's actual paths are), a tilted constant axis, and a move that
+    turns the axis (stepped either way). The sweep of a convex piece along a segment is
+    exact (robomill/stock/_voxel_kernels.py), so the union of the short sweeps is the long
+    one; the voxel centres could only differ where one lies on the envelope to round-off:
+    none does here (the samples' walls stocks are identical too, docs/performance.md)."""
+    import dataclasses
+
+    from robomill.process import resolve_cutters, stock_grid
+    from robomill.simulate.validation import cut_stock
+    from robomill.toolpath import KIND_FEED
+    tp = two_cuts()
+    shape = resolve_cutters(tp).shapes[0]
+    rng = np.random.default_rng(7)
+    p = tp.position_mm
+    # 0.3 mm points along the polyline, then the noise
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.arange(0.0, s[-1], 0.3)
+    pts = np.stack([np.interp(t, s, p[:, k]) for k in range(3)], axis=1)
+    pts[1:] += rng.uniform(-0.05, 0.05, (len(pts) - 1, 3))
+    n = len(pts)
+    ax = np.tile([0.0, 0.2, 1.0], (n, 1)) / np.hypot(0.2, 1.0)
+    ax[n // 2:] = [0.0, 0.0, 1.0]  # one move turns the axis by 11 degrees
+    kinds = np.full(n, KIND_FEED, tp.kind.dtype)
+    kinds[0] = tp.kind[0]
+    f = float(np.nanmax(tp.feed_mm_min))
+    tq = dataclasses.replace(
+        tp, position_mm=pts, tool_axis=ax, kind=kinds, feed_mm_min=np.full(n, f),
+        spindle_rpm=np.full(n, tp.spindle_rpm[-1]),
+        spindle_dir=np.full(n, tp.spindle_dir[-1], tp.spindle_dir.dtype),
+        tool_index=np.zeros(n, tp.tool_index.dtype), line=np.arange(1, n + 1, dtype=np.int32),
+        origin=np.zeros(n, tp.origin.dtype))
+    for voxel in (0.3, 0.2):
+        whole, stepped = stock_grid(tq, voxel), stock_grid(tq, voxel)
+        cut_stock(whole, tq, shape)
+        cut_stock(stepped, tq, shape, whole_translations=False)
+        assert stepped.removed_voxels > 0
+        np.testing.assert_array_equal(whole.to_dense(), stepped.to_dense())

@@ -445,7 +445,7 @@ def _boundary(grid, start: np.ndarray, direction: np.ndarray, span_mm: float,
 
 
 def cut_stock(grid, toolpath: Toolpath, shape, progress=None,
-              piece_steps: int | None = None) -> None:
+              piece_steps: int | None = None, whole_translations: bool = True) -> None:
     """Machine ``toolpath`` (one tool, ``shape``) out of ``grid``: the volume steps of
     :func:`robomill.stock.machine_toolpath` and its sweep removal
     (:func:`robomill.process.remove_steps`), without the engagement maps that
@@ -464,7 +464,8 @@ def cut_stock(grid, toolpath: Toolpath, shape, progress=None,
     pieces = move_pieces(toolpath, step, shape.flute_length_mm,
                          PIECE_STEPS if piece_steps is None else piece_steps)
     for a, b in pieces:
-        steps = plan_steps(piece_program(toolpath, a, b), step, [shape.flute_length_mm], cfg.rapid_mm_min)
+        steps = plan_steps(piece_program(toolpath, a, b), step, [shape.flute_length_mm],
+                           cfg.rapid_mm_min, whole_translations=whole_translations)
         remove_steps(grid, shape, steps, None if progress is None else
                      (lambda d, m, a=a, b=b: progress(a - 1 + (b - a) * d / max(m, 1),
                                                       max(n - 1, 1))))

@@ -168,7 +168,8 @@ _STEP_FIELDS = ("c0", "c1", "axis0", "axis1", "x_ref", "velocity_mm_s", "omega_r
 
 
 def plan_steps(toolpath: Toolpath, step_mm: float, lever_mm: float | Sequence[float],
-               rapid_mm_min: float = 30000.0, rapid_step_mm: float | None = None) -> Steps:
+               rapid_mm_min: float = 30000.0, rapid_step_mm: float | None = None, *,
+               whole_translations: bool = False) -> Steps:
     """Cut every move into n equal steps, n = ceil(max(|dp|, dtheta * lever) / step_mm):
     the tip is interpolated linearly, the axis by spherical interpolation (dtheta = the angle
     between the end axes, lever = the flute length of the move's tool, so no cutting point
@@ -177,7 +178,12 @@ def plan_steps(toolpath: Toolpath, step_mm: float, lever_mm: float | Sequence[fl
     Rapid moves use ``rapid_step_mm`` instead (None: a 3-axis rapid is one step, whose sweep
     is still removed exactly; a rapid that turns the axis is stepped at step_mm). A rapid is
     not meant to cut: its removed volume is what the simulate stage reports as a collision
-    of the tool with the stock."""
+    of the tool with the stock.
+
+    ``whole_translations``: every move that does not turn the axis is one step, like a
+    3-axis rapid (for a removal without engagement maps, e.g. the validation's walls: the
+    sweep of a translation is exact whatever its length, so it removes the voxels the finer
+    steps remove, up to round-off on the envelope's surface; tested)."""
     if not step_mm > 0:
         raise ValueError("volume step must be > 0")
     P, A = toolpath.position_mm, toolpath.tool_axis
@@ -198,7 +204,9 @@ def plan_steps(toolpath: Toolpath, step_mm: float, lever_mm: float | Sequence[fl
             continue
         rapid = toolpath.kind[i] == KIND_RAPID or not np.isfinite(toolpath.feed_mm_min[i])
         st = step_mm
-        if rapid:
+        if whole_translations and th <= 1e-12:
+            st = math.inf
+        elif rapid:
             st = rapid_step_mm if rapid_step_mm is not None else (step_mm if th > 1e-12
                                                                   else math.inf)
         m = max(1, int(math.ceil(disp / st - 1e-9))) if math.isfinite(st) else 1
