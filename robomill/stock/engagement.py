@@ -189,56 +189,80 @@ def plan_steps(toolpath: Toolpath, step_mm: float, lever_mm: float | Sequence[fl
     P, A = toolpath.position_mm, toolpath.tool_axis
     n = len(toolpath)
     lever = np.broadcast_to(np.asarray(lever_mm, dtype=np.float64), (max(len(toolpath.tools), 1),))
-    rows = {f: [] for f in _STEP_FIELDS}
-    for i in range(1, n):
-        if toolpath.kind[i] == KIND_START:
-            continue
-        p0, p1 = P[i - 1], P[i]
-        a0, a1 = A[i - 1] / np.linalg.norm(A[i - 1]), A[i] / np.linalg.norm(A[i])
-        ti = int(toolpath.tool_index[i])
-        lev = float(lever[ti]) if ti >= 0 else float(lever[0])
-        L = float(np.linalg.norm(p1 - p0))
-        th = float(math.acos(min(1.0, max(-1.0, float(np.dot(a0, a1))))))
-        disp = max(L, th * lev)
-        if disp <= 1e-12:
-            continue
-        rapid = toolpath.kind[i] == KIND_RAPID or not np.isfinite(toolpath.feed_mm_min[i])
-        st = step_mm
-        if whole_translations and th <= 1e-12:
-            st = math.inf
-        elif rapid:
-            st = rapid_step_mm if rapid_step_mm is not None else (step_mm if th > 1e-12
-                                                                  else math.inf)
-        m = max(1, int(math.ceil(disp / st - 1e-9))) if math.isfinite(st) else 1
-        t = np.arange(m + 1) / m
-        pos = p0 + t[:, None] * (p1 - p0)
-        if th > 1e-12:
-            s = math.sin(th)
-            ax = (np.sin((1 - t) * th)[:, None] * a0 + np.sin(t * th)[:, None] * a1) / s
-            rot = np.cross(a0, a1)
-            rot = rot / np.linalg.norm(rot) if np.linalg.norm(rot) > 1e-15 else np.zeros(3)
-        else:
-            ax = np.repeat(a0[None, :], m + 1, axis=0)
-            rot = np.zeros(3)
-        speed = (rapid_mm_min if rapid else float(toolpath.feed_mm_min[i])) / 60.0
-        dur = disp / speed
-        rows["c0"].append(pos[:-1])
-        rows["c1"].append(pos[1:])
-        rows["axis0"].append(ax[:-1])
-        rows["axis1"].append(ax[1:])
-        rows["velocity_mm_s"].append(np.repeat(((p1 - p0) / dur)[None, :], m, axis=0))
-        rows["omega_rad_s"].append(np.repeat((rot * th / dur)[None, :], m, axis=0))
-        rows["dt_s"].append(np.full(m, dur / m))
-        rows["move"].append(np.full(m, i, dtype=np.int64))
-        rows["feed"].append(np.full(m, not rapid))
-        rows["tool_index"].append(np.full(m, ti, dtype=np.int64))
-    if not rows["c0"]:
-        e3 = np.zeros((0, 3))
-        return Steps(e3, e3, e3, e3, e3, e3, e3, np.zeros(0), np.zeros(0, np.int64),
-                     np.zeros(0, bool), np.zeros(0, np.int64))
-    out = {f: np.ascontiguousarray(np.concatenate(rows[f])) for f in rows if f != "x_ref"}
-    out["x_ref"] = np.ascontiguousarray(default_x_ref(out["axis1"]))
-    return Steps(**out)
+    if n < 2:
+        return _no_steps()
+    # per move i = 1 .. n-1, whole arrays; each quantity is computed with the same operations
+    # in the same order as a loop over the moves would (a norm or dot of a 3-vector as the
+    # sequential sum x0*y0 + x1*y1 + x2*y2, as np.linalg.norm and np.dot of one vector
+    # are), so the steps are bit for bit those of a loop over the moves (tests/test_plan_steps.py)
+    An = A / np.sqrt(A[:, 0] * A[:, 0] + A[:, 1] * A[:, 1] + A[:, 2] * A[:, 2])[:, None]
+    a0, a1 = An[:-1], An[1:]
+    p0, p1 = P[:-1], P[1:]
+    dp = p1 - p0
+    L = np.sqrt(dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1] + dp[:, 2] * dp[:, 2])
+    cos = a0[:, 0] * a1[:, 0] + a0[:, 1] * a1[:, 1] + a0[:, 2] * a1[:, 2]
+    th = np.zeros(n - 1)
+    turn = np.flatnonzero(cos < 1.0)
+    th[turn] = [math.acos(max(-1.0, float(c))) for c in cos[turn]]
+    ti = np.asarray(toolpath.tool_index[1:], dtype=np.int64)
+    lev = np.where(ti >= 0, lever[np.maximum(ti, 0)], lever[0])
+    disp = np.maximum(L, th * lev)
+    kind = np.asarray(toolpath.kind[1:])
+    feed = np.asarray(toolpath.feed_mm_min[1:], dtype=np.float64)
+    keep = (kind != KIND_START) & (disp > 1e-12)
+    rapid = (kind == KIND_RAPID) | ~np.isfinite(feed)
+    turns = th > 1e-12
+    if rapid_step_mm is not None:
+        st = np.where(rapid, float(rapid_step_mm), step_mm)
+    else:
+        st = np.where(rapid, np.where(turns, step_mm, math.inf), step_mm)
+    if whole_translations:
+        st = np.where(turns, st, math.inf)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m = np.where(np.isfinite(st), np.maximum(1, np.ceil(disp / st - 1e-9)), 1.0)
+    mv = np.flatnonzero(keep)
+    if not len(mv):
+        return _no_steps()
+    m = m[mv].astype(np.int64)
+    speed = np.where(rapid[mv], rapid_mm_min, feed[mv]) / 60.0
+    dur = disp[mv] / speed
+    # step k (1 .. m) of its move: t = k / m at its end, (k - 1) / m at its start
+    rep = np.repeat(np.arange(len(mv)), m)
+    first = np.cumsum(m) - m
+    k1 = (np.arange(len(rep)) - first[rep] + 1).astype(np.float64)
+    mr = m[rep].astype(np.float64)
+    t0, t1 = (k1 - 1.0) / mr, k1 / mr
+    P0, D = p0[mv][rep], dp[mv][rep]
+    c0 = P0 + t0[:, None] * D
+    c1 = P0 + t1[:, None] * D
+    axis0 = a0[mv][rep].copy()
+    axis1 = axis0.copy()
+    omega = np.zeros((len(mv), 3))
+    for q in np.flatnonzero(turns[mv]):  # spherical interpolation where the axis turns
+        i = mv[q]
+        thq = float(th[i])
+        sq = math.sin(thq)
+        t = np.arange(m[q] + 1) / m[q]
+        ax = (np.sin((1 - t) * thq)[:, None] * a0[i] + np.sin(t * thq)[:, None] * a1[i]) / sq
+        lo = first[q]
+        axis0[lo:lo + m[q]] = ax[:-1]
+        axis1[lo:lo + m[q]] = ax[1:]
+        rot = np.cross(a0[i], a1[i])
+        nrm = np.linalg.norm(rot)
+        rot = rot / nrm if nrm > 1e-15 else np.zeros(3)
+        omega[q] = rot * thq / dur[q]
+    return Steps(c0=c0, c1=c1, axis0=axis0, axis1=axis1,
+                 x_ref=np.ascontiguousarray(default_x_ref(axis1)),
+                 velocity_mm_s=np.ascontiguousarray((dp[mv] / dur[:, None])[rep]),
+                 omega_rad_s=np.ascontiguousarray(omega[rep]),
+                 dt_s=(dur / m)[rep], move=(mv + 1)[rep].astype(np.int64),
+                 feed=~rapid[mv][rep], tool_index=ti[mv][rep].astype(np.int64))
+
+
+def _no_steps() -> Steps:
+    e3 = np.zeros((0, 3))
+    return Steps(e3, e3, e3, e3, e3, e3, e3, np.zeros(0), np.zeros(0, np.int64),
+                 np.zeros(0, bool), np.zeros(0, np.int64))
 
 
 @dataclass
