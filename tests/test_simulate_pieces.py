@@ -174,3 +174,15 @@ def test_the_asked_arrays_name_every_array_of_the_artefact(robot):
     rest = set(whole.arrays) - set(sim.SAMPLE_ARRAYS)
     assert set(sim.SAMPLE_ARRAYS) <= set(whole.arrays)
     assert all(k.startswith(("revolution_", "engagement_", "first_engagement")) for k in rest)
+
+
+def test_a_piece_of_no_volume_steps_is_refused():
+    """move_pieces with fewer than one volume step a piece would never end: refused."""
+    import pytest
+
+    from robomill.simulate.simulation import move_pieces
+    tp = two_cuts()
+    for bad in (0, -3, 0.5):
+        with pytest.raises(ValueError, match="volume steps per piece"):
+            move_pieces(tp, 0.05, 30.0, bad)
+    assert move_pieces(tp, 0.05, 30.0, 1)[-1][1] == len(tp)

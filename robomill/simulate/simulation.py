@@ -644,6 +644,8 @@ def move_pieces(tp: Toolpath, step_mm: float, lever_mm: float,
     :func:`robomill.stock.plan_steps` counts them: a feed move per ``step_mm`` of its tip
     travel or of its axis' turn times ``lever_mm``, a rapid one step). None: one piece."""
     n = len(tp)
+    if piece_steps is not None and not piece_steps >= 1:
+        raise ValueError(f"volume steps per piece must be >= 1, not {piece_steps}")
     if piece_steps is None or n < 3:
         return [(1, max(n, 1))]
     seg = tp.segment_lengths_mm()[1:]
