@@ -178,9 +178,6 @@ def test_the_asked_arrays_name_every_array_of_the_artefact(robot):
 
 def test_a_piece_of_no_volume_steps_is_refused():
     """move_pieces with fewer than one volume step a piece would never end: refused."""
-    import pytest
-
-    from robomill.simulate.simulation import move_pieces
     tp = two_cuts()
     for bad in (0, -3, 0.5):
         with pytest.raises(ValueError, match="volume steps per piece"):
