@@ -129,7 +129,13 @@ def read_krl(files: Mapping[str, str], name: str) -> KrlRead:
                 parts.append(part)
                 scan(f"{part}.src", False)
 
-    scan(src_name, True)
+    try:
+        scan(src_name, True)
+    finally:
+        # scan is a recursive closure, a reference cycle through its own cell: emptied,
+        # or the parsed lists (~230 B a pose: 42 MB for a one-hour program) stay alive
+        # until the cyclic collector's oldest generation runs
+        scan = None  # noqa: F841
     if block_vel is not None:
         raise InputError("a SPLINE block is not closed with ENDSPLINE", file=src_name)
     return KrlRead(name, base, tool, start, int(st.group(1)), int(st.group(2)),
