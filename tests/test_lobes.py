@@ -142,3 +142,92 @@ def test_two_mode_case_against_time_domain_simulation():
             growth.append(amp[-50:].max() / amp[50:100].max())
         assert growth[0] < 1.0, (rpm, growth)
         assert growth[1] > 1.0, (rpm, growth)
+
+
+# ---- the screened eigenvalues of directional_lobes against all of them -----------------
+
+def _lobes_every_eigenvalue(freq_hz, H, B, n_flutes, *, rpm_min, rpm_max, n_rpm=2000,
+                            max_lobes=5000):
+    """directional_lobes as it was before the screening (issue 15): the eigenvalues of
+    B H at every frequency, then the same envelope."""
+    from robomill.cutting import lobes as L
+    freq_hz = np.asarray(freq_hz, dtype=np.float64)
+    lam = np.linalg.eigvals(np.einsum("ij,fjk->fik", np.asarray(B, float),
+                                      np.asarray(H, complex)))
+    w = 2 * math.pi * freq_hz
+    k_need = int(math.ceil(60.0 * float(freq_hz.max()) / (n_flutes * rpm_min))) + 1
+    out, a, ok = L._lobes_from_eigenvalues(lam, w, np.linspace(rpm_min, rpm_max, n_rpm),
+                                           n_flutes, min(max_lobes, max(k_need, 1)))
+    best = np.where(ok, a, np.inf)
+    i = np.unravel_index(np.argmin(best), best.shape)
+    return out, float(best[i]), float(freq_hz[i[1]])
+
+
+def _robot_cases():
+    from robomill.cutting import get_material, robot_tool_frf, tool_directional_factor
+    from robomill.design.design import cut_frame3, project_frf
+    from robomill.robot import build_robot, elastic_modes
+    robot = build_robot(None, None)
+    coeffs = get_material("EN AW-2007").coefficients
+    for q_deg, ae, down, feed_deg, zeta in (((0, -90, 90, 0, 45, 0), 6.0, True, 0.0, 0.05),
+                                            ((20, -70, 100, 10, 30, 5), 2.0, False, 120.0, 0.03),
+                                            ((-35, -100, 80, -20, 60, 0), 12.0, True, 250.0, 0.1)):
+        q = robot.q_from_axes(np.radians(q_deg))
+        freq, H = robot_tool_frf(elastic_modes(robot, q, zeta), robot.fk(q)[:3, :3],
+                                 robot.tool_length_mm, None)
+        st, ex = immersion_angles(ae, 12.0, down)
+        B = tool_directional_factor(coeffs, 12.0, 3, 30.0, st, ex)
+        th = math.radians(feed_deg)
+        HA = project_frf(H, cut_frame3(np.array([math.cos(th), math.sin(th), 0.0]),
+                                       -robot.fk(q)[:3, 0]))
+        yield freq, HA, B
+
+
+@pytest.mark.parametrize("planar", [False, True])
+def test_screened_lobes_equal_every_eigenvalue(planar):
+    """directional_lobes computes the eigenvalues of B H(i w) only at the frequencies whose
+    floor a_lim >= 0.5 / ||B H||_F can reach the envelope, in rounds (robomill/cutting/lobes.py):
+    the envelope, its minimum and the chatter frequency must be those of every eigenvalue
+    bit for bit (the robot model's FRF at three poses, 3-D and planar, a wide and a narrow
+    speed range), and the screening must leave frequencies out (else it is not tested)."""
+    from robomill.cutting import lobes as L
+    calls = []
+    real = np.linalg.eigvals
+
+    def counted(m):
+        calls.append(len(m))
+        return real(m)
+
+    for freq, HA, B in _robot_cases():
+        if planar:
+            HA, B = HA[:, :2, :2].copy(), B[:2, :2].copy()
+        for lo, hi, n_rpm in ((4000.0, 6000.0, 1000), (2000.0, 12000.0, 2000),
+                              (7990.0, 8010.0, 3)):
+            ref = _lobes_every_eigenvalue(freq, HA, B, 3, rpm_min=lo, rpm_max=hi,
+                                          n_rpm=n_rpm)
+            calls.clear()
+            np.linalg.eigvals = counted
+            try:
+                lb = L.directional_lobes(freq, HA, B, 3, rpm_min=lo, rpm_max=hi, n_rpm=n_rpm)
+            finally:
+                np.linalg.eigvals = real
+            assert lb.a_lim_mm.tobytes() == ref[0].tobytes()
+            assert (lb.a_lim_min_mm, lb.chatter_hz_at_min) == ref[1:]
+            assert 0 < sum(calls) <= len(freq)
+            if n_rpm == 1000:
+                assert sum(calls) < 0.8 * len(freq)  # the screening left some out
+
+
+def test_screened_lobes_compute_everything_where_the_envelope_is_open():
+    """Where some speed has no lobe below the floors (the envelope is inf there: stable at
+    any depth) nothing can be left out: every eigenvalue is computed and the result is the
+    full one."""
+    from robomill.cutting.lobes import directional_lobes
+    f = np.linspace(1.0, 400.0, 4001)
+    H = np.zeros((len(f), 2, 2), complex)
+    H[:, 0, 0] = modal_frf(f, 40.0, 0.05, 2000.0)
+    B = np.array([[-50.0, 0.0], [0.0, 0.0]])  # one unstable sign on x only
+    ref = _lobes_every_eigenvalue(f, H, B, 3, rpm_min=100.0, rpm_max=30000.0, n_rpm=500)
+    lb = directional_lobes(f, H, B, 3, rpm_min=100.0, rpm_max=30000.0, n_rpm=500)
+    assert lb.a_lim_mm.tobytes() == ref[0].tobytes()
+    assert (lb.a_lim_min_mm, lb.chatter_hz_at_min) == ref[1:]

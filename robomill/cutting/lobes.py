@@ -109,7 +109,73 @@ def directional_lobes(freq_hz: np.ndarray, H: np.ndarray, B: np.ndarray, n_flute
         raise ValueError(f"B must be (n, n) and H (F, n, n); got {B.shape}, {H.shape}")
     if not (0 < rpm_min < rpm_max):
         raise ValueError("need 0 < rpm_min < rpm_max")
-    lam = np.linalg.eigvals(np.einsum("ij,fjk->fik", B, H))  # (F, n)
+    M = np.einsum("ij,fjk->fik", B, H)  # (F, n, n)
+    w = 2 * math.pi * freq_hz
+    rpm_grid = np.linspace(rpm_min, rpm_max, n_rpm)
+    # lobe k reaches n = 60 f / (N (theta / 2 pi + k)) < 60 f / (N k): beyond
+    # k = 60 f_max / (N rpm_min) no lobe reaches the speed range
+    k_need = int(math.ceil(60.0 * float(freq_hz.max()) / (n_flutes * rpm_min))) + 1
+    n_lobes = min(max_lobes, max(k_need, 1))
+    F = M.shape[0]
+    # every eigenvalue's real part is at most ||M||_F, so a_lim >= 0.5 / ||M||_F at each
+    # frequency (a floor, with a margin far beyond LAPACK's backward error)
+    fro = np.sqrt(np.sum(M.real ** 2 + M.imag ** 2, axis=(1, 2))) * (1.0 + SCREEN_MARGIN)
+    with np.errstate(divide="ignore"):
+        a_floor = np.where(fro > 0, 0.5 / fro, np.inf)
+    lam = np.full((F, n), -1.0 + 0.0j)  # not computed: no positive real part, no lobe
+    done = np.zeros(F, dtype=bool)
+    # the frequencies in rising order of their floor (the resonances first), in growing
+    # shares, until the envelope lies below the floor of everything left out
+    shares = SCREEN_SHARES if F > SCREEN_MIN_FREQUENCIES else (1.0,)
+    for share in shares:
+        k_th = int(share * (F - 1))
+        want = (a_floor <= np.partition(a_floor, k_th)[k_th]) if share < 1.0 else \
+            np.ones(F, dtype=bool)
+        want = _with_neighbours(want) & ~done
+        if want.any():
+            lam[want] = np.linalg.eigvals(M[want])
+            done |= want
+        out, a, ok_branch = _lobes_from_eigenvalues(lam, w, rpm_grid, n_flutes, n_lobes)
+        if done.all():
+            break
+        # a curve segment left out has an end not computed: both its ends are among
+        # those frequencies and their neighbours, where a_lim >= tau; below tau (with
+        # the slack for the interpolation's rounding) the envelope is exact
+        tau = float(np.min(a_floor[_with_neighbours(~done)]))
+        if np.all(out < tau * (1.0 - SCREEN_SLACK)):
+            break
+    best = np.where(ok_branch, a, np.inf)
+    i_min = np.unravel_index(np.argmin(best), best.shape)
+    return Lobes(rpm_grid, out, float(best[i_min]), float(freq_hz[i_min[1]]))
+
+
+SCREEN_MARGIN = 1e-9
+"""Relative margin on the Frobenius norm as the bound of every eigenvalue's real part
+(:func:`directional_lobes`): LAPACK's eigenvalues are exact for a matrix within ~1e-15
+||M|| of M, and the norm's own rounding is ~1e-16."""
+SCREEN_SLACK = 1e-6
+"""The envelope must lie this fraction below the floor of every frequency left out."""
+SCREEN_SHARES = (0.25, 0.4, 0.55, 0.7, 0.85, 1.0)
+"""The growing shares of the frequencies (those of the lowest floor first) whose
+eigenvalues are computed before each check (a check costs a rasterisation of the lobes,
+~2 % of the eigenvalues of all frequencies)."""
+SCREEN_MIN_FREQUENCIES = 256
+"""Below this many frequencies every eigenvalue is computed at once."""
+
+
+def _with_neighbours(mask: np.ndarray) -> np.ndarray:
+    """``mask`` with each True's neighbours set (a curve segment joins neighbours)."""
+    m = mask.copy()
+    m[1:] |= mask[:-1]
+    m[:-1] |= mask[1:]
+    return m
+
+
+def _lobes_from_eigenvalues(lam: np.ndarray, w: np.ndarray, rpm_grid: np.ndarray,
+                            n_flutes: int, n_lobes: int
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The lower envelope of the lobes on ``rpm_grid`` from the eigenvalues ``lam`` (F, n)
+    of B H(i w): (envelope, a_lim (n, F), branch has Re lambda > 0 (n, F))."""
     lam = np.sort_complex(lam)  # a stable order; jumps between branches are cut below
     lr, li = lam.real.T, lam.imag.T  # (n, F)
     ok_branch = lr > 0
@@ -119,13 +185,7 @@ def directional_lobes(freq_hz: np.ndarray, H: np.ndarray, B: np.ndarray, n_flute
     # a jump of theta between neighbouring samples is a change of branch, not a curve
     jump = np.zeros_like(ok_branch)
     jump[:, 1:] = np.abs(np.diff(theta, axis=1)) > 1.0
-    w = 2 * math.pi * freq_hz
-    rpm_grid = np.linspace(rpm_min, rpm_max, n_rpm)
-    out = np.full(n_rpm, np.inf)
-    # lobe k reaches n = 60 f / (N (theta / 2 pi + k)) < 60 f / (N k): beyond
-    # k = 60 f_max / (N rpm_min) no lobe reaches the speed range
-    k_need = int(math.ceil(60.0 * float(freq_hz.max()) / (n_flutes * rpm_min))) + 1
-    n_lobes = min(max_lobes, max(k_need, 1))
+    out = np.full(rpm_grid.shape[0], np.inf)
     ab = np.ascontiguousarray(a)
     seg_ok = np.ascontiguousarray(ok_branch[:, :-1] & ok_branch[:, 1:] & ~jump[:, 1:])
     with np.errstate(divide="ignore"):
@@ -133,9 +193,7 @@ def directional_lobes(freq_hz: np.ndarray, H: np.ndarray, B: np.ndarray, n_flute
             T = (theta + 2 * math.pi * k) / w[None, :]  # (2, F)
             n_branch = np.ascontiguousarray(60.0 / (n_flutes * T))
             _rasterise_segments(rpm_grid, n_branch, ab, seg_ok, out)
-    best = np.where(ok_branch, a, np.inf)
-    i_min = np.unravel_index(np.argmin(best), best.shape)
-    return Lobes(rpm_grid, out, float(best[i_min]), float(freq_hz[i_min[1]]))
+    return out, a, ok_branch
 
 
 @njit(cache=True)
