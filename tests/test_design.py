@@ -131,3 +131,67 @@ def test_case_lobes_single_mode_world():
 
 def test_material_names_as_apt_annotations_write_them():
     assert get_material("EN-AW-2007").name == get_material("en aw 2007").name == "EN AW-2007"
+
+
+def test_cut_side_against_the_step_by_step_twin():
+    """design's side of the cut (right of the feed: down milling with M03) for all engaged
+    volume steps at once against the former loop (tool_frame, v_tool x z . r per step):
+    the same numbers to 1e-12 of the speed (rounding only), 0 where not engaged; tilted
+    axes, any x_ref, any arc."""
+    from robomill.design.design import cut_side, cut_side_exact
+    rng = np.random.default_rng(7)
+    n = 400
+    axis = rng.normal(size=(n, 3))
+    axis[: n // 2] = [0.0, 0.0, 1.0]
+    x_ref = rng.normal(size=(n, 3))
+    x_ref[: n // 4] = [1.0, 0.0, 0.0]
+    v = rng.normal(size=(n, 3)) * 30.0
+    mid = rng.uniform(-4.0, 8.0, n)
+    engaged = rng.random(n) < 0.7
+    got = cut_side(axis, x_ref, v, mid, engaged)
+    idx = np.flatnonzero(engaged)
+    want = cut_side_exact(axis, x_ref, v, mid, idx)
+    np.testing.assert_allclose(got[idx], want, rtol=0, atol=1e-12 * np.abs(v).max())
+    assert np.all(got[~engaged] == 0.0)
+    bad = x_ref.copy()
+    bad[idx[3]] = 2.0 * axis[idx[3]]
+    with pytest.raises(ValueError, match="parallel"):
+        cut_side(axis, bad, v, mid, engaged)
+
+
+def test_down_milling_decides_near_ties_with_the_exact_sides():
+    """A sum of side x a_e within rounding of 0 is decided by the step-by-step values."""
+    from robomill.design.design import down_milling
+    side = np.array([1.0, -1.0, 0.5])
+    ae = np.array([2.0, 2.0, 0.0])
+    asked = []
+
+    def exact(ix):
+        asked.append(list(ix))
+        return np.array([1.0, -1.0 - 1e-12, 0.5])[ix]
+
+    assert down_milling(side, ae, np.arange(3), exact) is False  # the exact sum is < 0
+    assert asked == [[0, 1, 2]]
+    asked.clear()
+    assert down_milling(np.array([1.0, -0.5, 0.0]), ae, np.arange(3), exact) is True
+    assert asked == []  # no tie: the fast values decide
+
+
+def test_project_frf_kernel_is_the_einsum_bit_for_bit():
+    """project_frf's E^T H E in a numba kernel: the same numbers bit for bit as the former
+    np.einsum("ai,fab,bj->fij", E, H, E) for the 3x2 and 3x3 cut frames (random FRFs and
+    frames), and the einsum itself for other types and shapes (a real H; a mismatch
+    raises)."""
+    from robomill.design.design import cut_frame3
+    rng = np.random.default_rng(3)
+    H = rng.normal(size=(5000, 3, 3)) + 1j * rng.normal(size=(5000, 3, 3))
+    for fd, ax in (([1.0, 0.2, 0.0], [0.0, 0.0, 1.0]), ([0.3, -1.0, 0.1], [0.2, 0.1, 0.9])):
+        for E in (cut_frame(fd, ax), cut_frame3(fd, ax)):
+            ref = np.einsum("ai,fab,bj->fij", E, H, E)
+            got = project_frf(H, E)
+            assert got.shape == ref.shape and got.tobytes() == ref.tobytes()
+    Hr = H.real.copy()
+    E = cut_frame([1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+    assert project_frf(Hr, E).tobytes() == np.einsum("ai,fab,bj->fij", E, Hr, E).tobytes()
+    with pytest.raises(ValueError):
+        project_frf(H[:, :2, :2], E)

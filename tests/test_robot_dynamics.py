@@ -100,6 +100,27 @@ def test_frf_equals_direct_solution(robot):
     assert simulated_frf(robot, q, f, 0.04) == pytest.approx(H)
 
 
+def test_frf_kernel_is_the_einsum_bit_for_bit(robot):
+    """ElasticModes.frf sums the modes in a numba kernel (issue 15: einsum's generic
+    three-operand loop was ~1 s of design on the pocket sample): the same numbers bit for
+    bit as the former np.einsum("ir,jr,nr->nij", P, P, 1 / den), at two poses on the
+    lobes' frequency grid and at single frequencies."""
+    from robomill.cutting.lobes import frf_grid
+    for pose, zeta in (("milling_front", 0.05), ("milling_front", 0.013)):
+        q = robot.q_from_axes(np.radians(POSES_DEG[pose]))
+        m = elastic_modes(robot, q, damping_ratio=zeta)
+        for f in (frf_grid(m.frequencies_hz, m.damping_ratio), np.array([12.5]),
+                  np.zeros(0)):
+            w = 2.0 * math.pi * f[:, None]
+            wr = m.omega_rad_s[None, :]
+            den = wr * wr - w * w + 2j * m.damping_ratio * wr * w
+            P = m.tcp_participation[:3]
+            ref = np.einsum("ir,jr,nr->nij", P, P, 1.0 / den)
+            H = m.frf(f)
+            assert H.shape == ref.shape and H.dtype == ref.dtype
+            assert H.tobytes() == ref.tobytes()
+
+
 def test_frf_peak_at_mode_and_damping(robot):
     q = robot.q_from_axes(np.radians(POSES_DEG["mastering"]))
     m = elastic_modes(robot, q, damping_ratio=0.02)

@@ -46,8 +46,17 @@ def cut_frame(feed_dir: np.ndarray, tool_axis: np.ndarray) -> np.ndarray:
 
 
 def project_frf(H: np.ndarray, E: np.ndarray) -> np.ndarray:
-    """H_A (F, 2, 2) = Eᵀ H E for H (F, 3, 3)."""
-    return np.einsum("ai,fab,bj->fij", E, np.asarray(H), E)
+    """H_A (F, 2, 2) = Eᵀ H E for H (F, 3, 3) (and (F, 3, 3) for E (3, 3))."""
+    H = np.asarray(H)
+    E = np.asarray(E)
+    if (H.dtype != np.complex128 or E.dtype != np.float64 or H.ndim != 3 or E.ndim != 2
+            or H.shape[1:] != (E.shape[0], E.shape[0])):
+        return np.einsum("ai,fab,bj->fij", E, H, E)
+    from ._kernels import congruence
+    out = np.empty((H.shape[0], E.shape[1], E.shape[1]), dtype=np.complex128)
+    # np.einsum("ai,fab,bj->fij", E, H, E) bit for bit, ~5x faster
+    congruence(np.ascontiguousarray(E), np.ascontiguousarray(H), out)
+    return out
 
 
 def planar_frf(H2_xy: np.ndarray, feed_angle_rad: float) -> np.ndarray:
@@ -366,6 +375,63 @@ def _fz_program(tp, flutes: int) -> tuple[float, float]:
     return rpm, float(np.average(fz, weights=w))
 
 
+def cut_side_exact(axis, x_ref, velocity_mm_s, mid_rad, idx) -> np.ndarray:
+    """The side of the cut of each volume step ``idx``: (v_tool x z) . r with v_tool the
+    step's velocity in its tool frame (:func:`robomill.stock.tool_frame`) and r the unit
+    vector at the engaged arc's middle ``mid_rad`` (tool frame): > 0 right of the feed
+    (down milling with M03), one step at a time (the slow twin of :func:`cut_side`)."""
+    from robomill.stock import tool_frame
+    out = np.zeros(len(idx))
+    for n, i in enumerate(idx):
+        F = tool_frame(axis[i], x_ref[i])
+        vt = F.T @ velocity_mm_s[i]
+        r = np.array([math.cos(mid_rad[i]), math.sin(mid_rad[i]), 0.0])
+        out[n] = np.cross(vt, [0.0, 0.0, 1.0]) @ r  # > 0: right of the feed
+    return out
+
+
+def cut_side(axis, x_ref, velocity_mm_s, mid_rad, engaged) -> np.ndarray:
+    """:func:`cut_side_exact` of every ``engaged`` step at once (0 elsewhere), as arrays:
+    with the tool frame's x (x_ref made orthogonal to the unit axis z) and y = z x x,
+    (v_tool x z) . r = (y . v) cos(mid) - (x . v) sin(mid). The same numbers to rounding
+    (design uses only the sign of sums of them: :func:`down_milling`)."""
+    idx = np.flatnonzero(engaged)
+    side = np.zeros(len(engaged))
+    if not len(idx):
+        return side
+    z = np.asarray(axis, dtype=np.float64)[idx]
+    z = z / np.linalg.norm(z, axis=1)[:, None]
+    x = np.asarray(x_ref, dtype=np.float64)[idx]
+    x = x - np.sum(x * z, axis=1)[:, None] * z
+    nx = np.linalg.norm(x, axis=1)
+    if not np.all(nx > 1e-9):  # tool_frame's error, with its message
+        k = int(idx[np.flatnonzero(~(nx > 1e-9))[0]])
+        cut_side_exact(axis, x_ref, velocity_mm_s, mid_rad, [k])
+    x = x / nx[:, None]
+    y = np.cross(z, x)
+    v = np.asarray(velocity_mm_s, dtype=np.float64)[idx]
+    m = np.asarray(mid_rad, dtype=np.float64)[idx]
+    side[idx] = np.sum(y * v, axis=1) * np.cos(m) - np.sum(x * v, axis=1) * np.sin(m)
+    return side
+
+
+DOWN_TIE = 1e-9
+"""Where the sum of side x a_e that decides up or down milling is within this fraction of
+the sum of its terms' magnitudes (far above the rounding of :func:`cut_side`, ~1e-15),
+:func:`cut_side_exact`'s values decide (the former computation, so its decision)."""
+
+
+def down_milling(side: np.ndarray, ae_mm: np.ndarray, idx: np.ndarray, exact) -> bool:
+    """Down milling (the cut right of the feed, M03) of the steps ``idx``: sum(side a_e)
+    >= 0, with ``exact(idx)`` the side by :func:`cut_side_exact` where the sum is a near
+    tie (:data:`DOWN_TIE`)."""
+    p = side[idx] * ae_mm[idx]
+    total = np.sum(p)
+    if abs(total) <= DOWN_TIE * np.sum(np.abs(p)):
+        total = np.sum(exact(idx) * ae_mm[idx])
+    return bool(total >= 0)
+
+
 SHANK_CONTACT_VOXELS = 10
 """Material the shank removes, in voxels of one volume step, beyond which a feed move cuts
 deeper than the flutes (a few voxels are the sweep's discretisation at the flute end)."""
@@ -459,7 +525,7 @@ def design_job(tp, world_T_workpiece: np.ndarray, tool_rotation_rad: float, robo
     instead of the simulated one. ``tool_frf``: a spindle-tool file
     (:class:`robomill.cutting.receptance.SpindleToolFRF`) coupled onto the robot model's FRF
     at every pose (not with ``measured_frf``, which holds the spindle and tool already)."""
-    from robomill.stock import machine_toolpath, tool_frame
+    from robomill.stock import machine_toolpath
     from robomill.errors import Finding, InputError, UnsafeJobError
     from robomill.robot import elastic_modes
     from robomill.cutting import flute_segments
@@ -526,12 +592,7 @@ def design_job(tp, world_T_workpiece: np.ndarray, tool_rotation_rad: float, robo
     bins = np.floor((ang + 0.5 * options.bin_deg) / options.bin_deg).astype(int) % n_bins
     # side of the cut: the engaged arc's middle, right (down milling, M03) or left of the feed
     mid = 0.5 * (stats.arc_start_rad + stats.arc_end_rad)
-    side = np.zeros(len(steps))
-    for i in np.flatnonzero(engaged):
-        F = tool_frame(steps.axis1[i], steps.x_ref[i])
-        vt = F.T @ steps.velocity_mm_s[i]
-        r = np.array([math.cos(mid[i]), math.sin(mid[i]), 0.0])
-        side[i] = np.cross(vt, [0.0, 0.0, 1.0]) @ r  # > 0: right of the feed
+    side = cut_side(steps.axis1, steps.x_ref, steps.velocity_mm_s, mid, engaged)
     samples = sample_path(tp, 1.0)
     occ = occupancy_map(samples.position_mm, samples.tool_axis, samples.kind == KIND_FEED, R,
                         options.bin_deg)
@@ -549,7 +610,8 @@ def design_job(tp, world_T_workpiece: np.ndarray, tool_rotation_rad: float, robo
         pick = np.unique(np.linspace(0, len(idx) - 1, options.poses_per_direction).round()
                          .astype(int))
         ae = float(min(stats.ae_mm[idx].max(), shape.radius_mm * 2))
-        down = bool(np.sum(side[idx] * stats.ae_mm[idx]) >= 0)
+        down = down_milling(side, stats.ae_mm, idx, lambda ix: cut_side_exact(
+            steps.axis1, steps.x_ref, steps.velocity_mm_s, mid, ix))
         lobes, axes, lines = [], [], []
         band_lobes = [[] for _ in band]
         use_sd = ae / (2 * shape.radius_mm) < options.sd_threshold

@@ -182,3 +182,21 @@ def batch_deflection(q, alpha, xyz, qidx, qsign, tcp, stiffness, wrench, out):
             t /= stiffness[c]
             for a in range(6):
                 out[n, a] += J[a, c] * t
+
+
+@njit(cache=True)
+def modal_receptance(P, inv_den, out):
+    """out[n, i, j] = sum over modes r of P[i, r] P[j, r] inv_den[n, r]: the receptance
+    of modes with participations P (m, R) and 1 / (w_r^2 - w^2 + 2 i zeta w_r w) (F, R),
+    summed over r in order with the product taken as (P P) inv, as
+    ``numpy.einsum("ir,jr,nr->nij", P, P, inv_den)`` does, so the same numbers bit for
+    bit (tests/test_robot_dynamics.py), without einsum's generic loop."""
+    F, R = inv_den.shape
+    m = P.shape[0]
+    for f in range(F):
+        for i in range(m):
+            for j in range(m):
+                acc = 0j
+                for r in range(R):
+                    acc += (P[i, r] * P[j, r]) * inv_den[f, r]
+                out[f, i, j] = acc
