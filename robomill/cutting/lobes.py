@@ -155,10 +155,10 @@ SCREEN_MARGIN = 1e-9
 ||M|| of M, and the norm's own rounding is ~1e-16."""
 SCREEN_SLACK = 1e-6
 """The envelope must lie this fraction below the floor of every frequency left out."""
-SCREEN_SHARES = (0.25, 0.4, 0.55, 0.7, 0.85, 1.0)
+SCREEN_SHARES = (0.45, 0.55, 0.7, 0.85, 1.0)
 """The growing shares of the frequencies (those of the lowest floor first) whose
 eigenvalues are computed before each check (a check costs a rasterisation of the lobes,
-~2 % of the eigenvalues of all frequencies)."""
+about 7 % of the eigenvalues of all frequencies; on the samples 45-70 % are needed)."""
 SCREEN_MIN_FREQUENCIES = 256
 """Below this many frequencies every eigenvalue is computed at once."""
 
