@@ -148,6 +148,13 @@ def tool_frame(pos, axis, spin, ref, R, p):
     directions ``ref[0], ref[1], ref[2]`` (tool_pose's reference, then +Z, +Y, all given in
     the frame of pos and axis) not parallel to x, made orthogonal to x, then y and z turned
     by ``spin`` about x; p = pos."""
+    _tool_frame_cs(pos, axis, math.cos(spin), math.sin(spin), ref, R, p)
+
+
+@njit(cache=True)
+def _tool_frame_cs(pos, axis, c, s, ref, R, p):
+    """:func:`tool_frame` with c = cos(spin), s = sin(spin) given (once per evaluation of
+    a placement: the spin is the placement's)."""
     n = math.sqrt(axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2)
     x0 = -axis[0] / n
     x1 = -axis[1] / n
@@ -180,8 +187,6 @@ def tool_frame(pos, axis, spin, ref, R, p):
     y0 = z1 * x2 - z2 * x1
     y1 = z2 * x0 - z0 * x2
     y2 = z0 * x1 - z1 * x0
-    c = math.cos(spin)
-    s = math.sin(spin)
     R[0, 0] = x0
     R[1, 0] = x1
     R[2, 0] = x2
@@ -197,14 +202,14 @@ def tool_frame(pos, axis, spin, ref, R, p):
 
 
 @njit(cache=True)
-def ik_analytic(Rt, pt, geo, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign, ax_off, status,
-                Rw, pw, axes, q, N):
+def ik_analytic(Rt, pt, geo, ikc, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign, ax_off,
+                status, Rw, pw, axes, q, N):
     """One configuration of the TCP pose (Rt, pt) (base frame) with the given status.
     Writes KUKA axes (rad, each in (-pi, pi]) into ``axes``; returns (ok, reach_deficit_mm)
     where ok is False when the wrist centre is out of the arm's reach (deficit > 0 then).
     ``cos_a``, ``sin_a``: the frames' alpha (``robomill.robot._alpha_cos_sin``); ``q`` (6,)
     and ``N`` (3, 3) are scratch; Rw, pw hold frames 1..5 afterwards (the rest is not
-    written)."""
+    written). ``ikc``: :func:`_ik_constants` of ``geo``."""
     z1 = geo[0]
     # flange and wrist centre
     fx = pt[0] - (Rt[0, 0] * tcp[0] + Rt[0, 1] * tcp[1] + Rt[0, 2] * tcp[2])
@@ -228,8 +233,8 @@ def ik_analytic(Rt, pt, geo, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign, ax_of
     l21 = geo[20]
     w40 = geo[21]
     w41 = geo[22]
-    nl = math.sqrt(l20 * l20 + l21 * l21)
-    nw = math.sqrt(w40 * w40 + w41 * w41)
+    nl = ikc[0]
+    nw = ikc[1]
     r2 = ux * ux + uy * uy
     cc = (r2 - nl * nl - nw * nw) / (2.0 * nl * nw)
     if cc > 1.0 + 1e-12:
@@ -260,8 +265,8 @@ def ik_analytic(Rt, pt, geo, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign, ax_of
     q[2] = th3 / s[2]
     _chain_cs(q, cos_a, sin_a, xyz, qidx, qsign, tcp, Rw, pw, 5)
     # R6pre = R5 @ RotX(alpha_6); N = R6pre^T Rt
-    ca = math.cos(geo[26])
-    sa = math.sin(geo[26])
+    ca = ikc[2]
+    sa = ikc[3]
     for j in range(3):
         # columns of R6pre: x = R5[:,0], y = R5[:,1] ca + R5[:,2] sa, z = -R5[:,1] sa + R5[:,2] ca
         e0 = Rw[4, 0, 0] * Rt[0, j] + Rw[4, 1, 0] * Rt[1, j] + Rw[4, 2, 0] * Rt[2, j]
@@ -304,6 +309,16 @@ def ik_analytic(Rt, pt, geo, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign, ax_of
 
 
 @njit(cache=True)
+def _ik_constants(geo, ikc):
+    """The pose-independent numbers of :func:`ik_analytic` (once per batch): ikc (4,) =
+    |l2|, |w4|, cos and sin of frame 6's alpha."""
+    ikc[0] = math.sqrt(geo[19] * geo[19] + geo[20] * geo[20])
+    ikc[1] = math.sqrt(geo[21] * geo[21] + geo[22] * geo[22])
+    ikc[2] = math.cos(geo[26])
+    ikc[3] = math.sin(geo[26])
+
+
+@njit(cache=True)
 def choose_copies(axes, prev, has_prev, lo, hi):
     """Each axis +- 2 pi k: nearest to ``prev`` (continuity), or for the first pose the
     copy inside [lo, hi] farthest from the limits (the value itself if none is inside)."""
@@ -343,13 +358,15 @@ def ik_batch(T, status, geo, alpha, xyz, qidx, qsign, tcp, ax_sign, ax_off, lo, 
     cos_a = np.empty(alpha.shape[0])
     sin_a = np.empty(alpha.shape[0])
     _alpha_cos_sin(alpha, cos_a, sin_a)
+    ikc = np.empty(4)
+    _ik_constants(geo, ikc)
     has_prev = False
     for i in range(n):
         for r in range(3):
             for c in range(3):
                 Rt[r, c] = T[i, r, c]
             pt[r] = T[i, r, 3]
-        ok, _ = ik_analytic(Rt, pt, geo, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign,
+        ok, _ = ik_analytic(Rt, pt, geo, ikc, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign,
                             ax_off, status, Rw, pw, a, qs, Ns)
         ok_out[i] = ok
         if not ok:
@@ -457,11 +474,15 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
     cos_a = np.empty(alpha.shape[0])
     sin_a = np.empty(alpha.shape[0])
     _alpha_cos_sin(alpha, cos_a, sin_a)
+    ikc = np.empty(4)
+    _ik_constants(geo, ikc)
     # radius of the ball about each box's centre that holds the box (the broad phase)
     box_r = np.empty(B)
     for j in range(B):
         box_r[j] = math.sqrt(box_half[j, 0] ** 2 + box_half[j, 1] ** 2 + box_half[j, 2] ** 2)
     deg = 180.0 / math.pi
+    c_spin = math.cos(spin)
+    s_spin = math.sin(spin)
     has_prev = False
     for i in range(n):
         code = 0
@@ -471,8 +492,8 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
                      + base_T_wp[r, 2] * pos_wp[i, 2] + base_T_wp[r, 3])
             kb[r] = (base_T_wp[r, 0] * axis_wp[i, 0] + base_T_wp[r, 1] * axis_wp[i, 1]
                      + base_T_wp[r, 2] * axis_wp[i, 2])
-        tool_frame(pb, kb, spin, ref, Rt, pt)
-        ok, deficit = ik_analytic(Rt, pt, geo, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign,
+        _tool_frame_cs(pb, kb, c_spin, s_spin, ref, Rt, pt)
+        ok, deficit = ik_analytic(Rt, pt, geo, ikc, cos_a, sin_a, xyz, qidx, qsign, tcp, ax_sign,
                                   ax_off, status, Rw, pw, a, qs, Ns)
         defl_out[i] = 0.0
         clr_out[i] = np.inf
@@ -555,11 +576,20 @@ def evaluate_poses(pos_wp, axis_wp, wrench_wp, cut, max_step, base_T_wp, ref, sp
                 # that the box-frame bounds below skip too: mathematically those are at
                 # least as large, and the 1e-6 mm margin covers their rounding (~1e-12
                 # mm at 3 m), so the pairs computed, and every output, stay the same
-                sphere = (math.sqrt((mx - box_center[j, 0]) ** 2 + (my - box_center[j, 1]) ** 2
-                                    + (mz - box_center[j, 2]) ** 2)
-                          - half_len - box_r[j] - cap_radius[k] - need)
-                if sphere >= 1e-6 and (exact_clearance == 0 or sphere >= worst + 1e-6):
-                    continue
+                d2 = ((mx - box_center[j, 0]) ** 2 + (my - box_center[j, 1]) ** 2
+                      + (mz - box_center[j, 2]) ** 2)
+                if exact_clearance == 0:
+                    # the same test without the square root: the distance at least reach
+                    # (2e-6 mm more than the reach, the margin for the rounding of both
+                    # forms) gives sphere >= 1e-6 below, so this skips only pairs that
+                    # test skips, and those the box-frame bounds skip too
+                    reach = half_len + box_r[j] + cap_radius[k] + need + 2e-6
+                    if d2 >= reach * reach:
+                        continue
+                else:
+                    sphere = math.sqrt(d2) - half_len - box_r[j] - cap_radius[k] - need
+                    if sphere >= 1e-6 and sphere >= worst + 1e-6:
+                        continue
                 # box frame coordinates of both ends
                 for r in range(3):
                     sa_ = 0.0
