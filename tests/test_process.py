@@ -158,3 +158,54 @@ def test_a_program_without_stock_or_cutter_is_bad_input():
         mean_wrenches_along_path(dataclasses.replace(tp, stock=None), sample_path(tp, 1.0))
     with pytest.raises(InputError, match="no cutter"):
         mean_wrenches_along_path(dataclasses.replace(tp, tools=()), sample_path(tp, 1.0))
+
+
+def _maps_at_every_step(g, shape, steps, a, b, used, cfg, removed, progress):
+    """The slow twin of process._maps_where_used: run_steps over all of steps[a:b] (the
+    engagement map of every volume step), as mean_wrenches_along_path did before."""
+    from robomill.stock import run_steps
+    for ch in run_steps(g, shape, steps.select(slice(a, b)), cfg):
+        k0 = a + ch.first
+        removed[k0:k0 + ch.material.shape[0]] = ch.stats.removed_mm3
+        yield k0, ch
+
+
+@pytest.mark.parametrize("job,voxel_mm,stepping", [
+    ("stairway", 0.1, "samples"), ("stairway", 0.1, "volume"), ("fiveaxis", 0.5, "samples"),
+    pytest.param("fiveaxis", 0.5, "volume", marks=pytest.mark.slow)])
+def test_mean_wrenches_with_maps_only_where_used(monkeypatch, job, voxel_mm, stepping):
+    """mean_wrenches_along_path takes the engagement maps only at the volume steps that
+    give a sample's forces and removes the others without maps (issue 15: on the 5-axis
+    sample ~100 of 10 587 steps are used; the maps of the rest were half of placement's
+    process forces): every output bit for bit that of the maps at every step, on a
+    3-axis and a 5-axis sample, both steppings."""
+    import dataclasses
+    from pathlib import Path
+
+    from robomill.apt import read_apt
+    from robomill.process import process as pp
+
+    apt = Path(__file__).resolve().parent.parent / "samples" / "apt" / f"{job}.apt"
+    tp = read_apt(apt)
+    s = sample_path(tp, 10.0, kinds=(KIND_RAPID, KIND_FEED))
+    kw = dict(voxel_mm=voxel_mm, base_dir=apt.parent, stepping=stepping)
+    calls = []
+    fast = pp._maps_where_used
+
+    def counted(*a, **k):
+        for k0, ch in fast(*a, **k):
+            calls.append(ch.material.shape[0])
+            yield k0, ch
+
+    monkeypatch.setattr(pp, "_maps_where_used", counted)
+    got = pp.mean_wrenches_along_path(tp, s, **kw)
+    monkeypatch.setattr(pp, "_maps_where_used", _maps_at_every_step)
+    ref = pp.mean_wrenches_along_path(tp, s, **kw)
+    for f in dataclasses.fields(ref):
+        x, y = getattr(ref, f.name), getattr(got, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.tobytes() == y.tobytes(), f.name
+        else:
+            assert x == y, f.name
+    assert got.cutting.any()
+    assert 0 < sum(calls) <= len(np.unique(got.step[got.step >= 0]))

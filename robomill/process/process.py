@@ -412,6 +412,8 @@ def mean_wrenches_along_path(toolpath: Toolpath, samples: PathSamples, *,
     for i, j in enumerate(pick):
         if j >= 0:
             by_step.setdefault(int(j), []).append(i)
+    used = np.zeros(n_steps, dtype=bool)  # the steps whose maps give a sample's forces
+    used[list(by_step)] = True
     models: dict[int, tuple[ForceModel, np.ndarray]] = {}
     ti_all = np.where(steps.tool_index < 0, 0, steps.tool_index)
     bounds = np.flatnonzero(np.diff(ti_all)) + 1
@@ -431,13 +433,9 @@ def mean_wrenches_along_path(toolpath: Toolpath, samples: PathSamples, *,
         fm, mseg = models[ti]
         block = fm.new_block()
         mblock = fm.new_block()
-        sub = steps.select(slice(a, b))
-        for ch in run_steps(g, shapes[ti], sub, cfg):
-            k0 = a + ch.first
+        for k0, ch in _maps_where_used(g, shapes[ti], steps, a, b, used, cfg, removed,
+                                       progress):
             nk = ch.material.shape[0]
-            removed[k0:k0 + nk] = ch.stats.removed_mm3
-            if progress is not None:
-                progress(k0 + nk, n_steps)
             for kk in range(nk):
                 k = k0 + kk
                 if k not in by_step:
@@ -476,6 +474,46 @@ def mean_wrenches_along_path(toolpath: Toolpath, samples: PathSamples, *,
                         "crosses material at rapid speed)")
     return MeanWrenches(force, moment, ap, ae, entry, exit_, mrr, cutting, xref, pick,
                         float(removed.sum()), rapid_removed, tuple(warnings))
+
+
+MAPLESS_ROWS = 4096
+"""Volume steps per removal call between the steps whose maps are used
+(:func:`_maps_where_used`)."""
+
+
+def _maps_where_used(g: VoxelGrid, shape, steps: Steps, a: int, b: int, used: np.ndarray,
+                     cfg: EngagementConfig, removed: np.ndarray,
+                     progress: Callable | None):
+    """``run_steps`` over ``steps[a:b]`` with the engagement maps (and their statistics)
+    of the ``used`` steps only, as (index of the chunk's first step, chunk): the steps in
+    between are removed without maps (``VoxelGrid.remove_sweeps``, the removal of
+    run_steps: the same sweeps in the same order, so the same voxels before every map).
+    Placement's samples use one step in ~100 on a 5-axis job, whose maps were half of the
+    cost. ``removed`` (mm^3 per step) is filled for every step."""
+    vol = g.voxel_mm ** 3
+    n_total = len(used)
+    idx = np.flatnonzero(used[a:b]) + a
+    # runs of consecutive used steps: [lo, hi)
+    cuts = np.flatnonzero(np.diff(idx) > 1) + 1 if len(idx) else np.zeros(0, int)
+    runs = [(int(r[0]), int(r[-1]) + 1) for r in np.split(idx, cuts)] if len(idx) else []
+    pos = a
+    for lo, hi in runs + [(b, b)]:
+        for c in range(pos, lo, MAPLESS_ROWS):  # the steps before the run: no maps
+            d = min(lo, c + MAPLESS_ROWS)
+            cnt = g.remove_sweeps(shape, steps.c0[c:d], steps.c1[c:d], steps.axis0[c:d],
+                                  steps.axis1[c:d])
+            removed[c:d] = cnt * vol
+            if progress is not None:
+                progress(d, n_total)
+        if hi > lo:
+            for ch in run_steps(g, shape, steps.select(slice(lo, hi)), cfg):
+                k0 = lo + ch.first
+                nk = ch.material.shape[0]
+                removed[k0:k0 + nk] = ch.stats.removed_mm3
+                if progress is not None:
+                    progress(k0 + nk, n_total)
+                yield k0, ch
+        pos = hi
 
 
 def _evaluate_table(fm: ForceModel, seg: np.ndarray, material: np.ndarray, out, v, w,
