@@ -1,16 +1,19 @@
-"""The fixed costs of `robomill run` (issue 15): CPU seconds of the placement's annealing and
-its plot, of design's lobes plot, of the report and its figures, and of the start-up, on
-the sample jobs, each job in its own process.
+"""The fixed costs of `robomill run` (issue 15): CPU seconds of the placement's process
+forces, annealing and plot, of design (its whole computation, its zero-order lobes, its
+plot), of the report and its figures, and of the start-up, on the sample jobs, each job in
+its own process.
 
     NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_fixed_costs.py [JOB ...]
-        [--runs DIR] [--code DIR] [--repeat 5]
+        [--runs DIR] [--code DIR] [--repeat 5] [--best-of 3]
 
 JOB: APT files (default: samples/apt/{stairway,pocket,fiveaxis}.apt). For each job a fresh
 Python process runs, in-process and in this order, what `robomill run` runs for these
-pieces: `robomill place JOB --plot` (timing `placement.solve`, the plot `_plot_png` and the
+pieces: `robomill place JOB --plot` (timing the process forces
+`mean_wrenches_along_path`, `placement.solve`, the plot `_plot_png` and the
 `objective_map` inside it, and the energy of one annealing step on the optimisation's
 poses, averaged over 500 steps), `robomill design JOB --plot --allow-chatter` on that
-placement (timing `_lobes_png`), then `build_report` of the job's run folder twice ("cold":
+placement (timing the command, `design_job`, the zero-order lobes `directional_lobes`
+inside it and `_lobes_png`), then `build_report` of the job's run folder twice ("cold":
 the first report in a process that has drawn the plots before it, as in `run`; "warm": the
 second). The run folders are DIR/<job name> (--runs, default /tmp/bench_fixed_costs): made
 with `robomill -q run JOB -o DIR/<name> --allow-chatter` when missing (minutes: it
@@ -21,8 +24,10 @@ best of --repeat.
 
 ``--code DIR`` times the code unpacked in DIR instead of this checkout (`git archive COMMIT
 robomill cli | tar -x -C DIR`, then `ln -s cli DIR/robomill_cli`; DIR goes first on
-PYTHONPATH): the "before" figures. The numba kernels are loaded from their cache (or
-compiled) by a first call before any clock starts. All times are CPU seconds
+PYTHONPATH): the "before" figures. ``--best-of K`` runs each job's worker K times and
+keeps each figure's smallest (a shared machine's load only adds). The numba kernels are
+loaded from their cache (or compiled) by a first call before any clock starts. All times
+are CPU seconds
 (`time.process_time`, or the children's rusage), which a shared machine's load disturbs far
 less than wall time. Prints a table and one JSON line per job.
 """
@@ -107,6 +112,15 @@ def _worker(job: Path, run_dir: Path) -> dict:
     place_pkg.__dict__["objective_map"] = pl.objective_map
     cli_place._plot_png = timed("place_plot_s", cli_place._plot_png)
     cli_design._lobes_png = timed("lobes_plot_s", cli_design._lobes_png)
+    # the process forces of place, design's whole computation and its zero-order lobes
+    import robomill.design as design_pkg
+    import robomill.process as process_pkg
+    from robomill.design import design as design_mod
+    from robomill.process import process as process_mod
+    process_pkg.__dict__["mean_wrenches_along_path"] = timed(
+        "place_forces_s", process_mod.mean_wrenches_along_path)
+    design_pkg.__dict__["design_job"] = timed("design_job_s", design_mod.design_job)
+    design_mod.directional_lobes = timed("design_lobes_s", design_mod.directional_lobes)
 
     out = {"job": job.name, "code": str(Path(robomill.__file__).parent.parent)}
     with tempfile.TemporaryDirectory() as tmp:
@@ -115,9 +129,11 @@ def _worker(job: Path, run_dir: Path) -> dict:
         main.main(["-q", "place", str(job), "-o", str(t / "placement.json"), "--plot",
                    str(t / "placement.png")], standalone_mode=False)
         cpu["place_command_s"] = time.process_time() - c
+        c = time.process_time()
         main.main(["-q", "design", str(job), "--placement", str(t / "placement.json"), "-o",
                    str(t / "design.json"), "--plot", str(t / "lobes.png"), "--allow-chatter"],
                   standalone_mode=False)
+        cpu["design_command_s"] = time.process_time() - c
     p = seen["problem"]
     v = p.v_from_default()
     energy = (getattr(p, "objective_violation", None)
@@ -144,6 +160,8 @@ def main() -> None:
     ap.add_argument("--runs", type=Path, default=Path("/tmp/bench_fixed_costs"))
     ap.add_argument("--code", default=None)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--best-of", type=int, default=1,
+                    help="worker processes per job; each figure is the smallest of them")
     ap.add_argument("--worker", nargs=2, metavar=("JOB", "RUN_DIR"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -168,13 +186,18 @@ def main() -> None:
             subprocess.run(py + ["-m", "robomill_cli.main", "-q", "run", str(job), "-o",
                                  str(run_dir), "--allow-chatter"], env=_env(None), cwd=REPO,
                            check=True, stdout=subprocess.DEVNULL)
-        r = subprocess.run(py + [__file__, "--worker", str(job), str(run_dir)], env=env,
-                           cwd=NEUTRAL, check=True, capture_output=True, text=True)
-        row = json.loads(r.stdout.strip().splitlines()[-1])
+        row: dict = {}
+        for _ in range(max(1, args.best_of)):
+            r = subprocess.run(py + [__file__, "--worker", str(job), str(run_dir)], env=env,
+                               cwd=NEUTRAL, check=True, capture_output=True, text=True)
+            one = json.loads(r.stdout.strip().splitlines()[-1])
+            row = one if not row else {k: (min(v, row[k]) if isinstance(v, float) else v)
+                                       for k, v in one.items()}
         print(json.dumps(row))
         rows.append(row)
-    cols = ("place_solve_s", "energy_us", "place_plot_s", "objective_map_s", "lobes_plot_s",
-            "report_cold_s", "report_warm_s", "place_command_s")
+    cols = ("place_command_s", "place_forces_s", "place_solve_s", "energy_us", "place_plot_s",
+            "objective_map_s", "design_command_s", "design_job_s", "design_lobes_s",
+            "lobes_plot_s", "report_cold_s", "report_warm_s")
     print("| job | " + " | ".join(cols) + " |")
     print("|---|" + "---:|" * len(cols))
     for r in rows:
