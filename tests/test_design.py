@@ -195,3 +195,16 @@ def test_project_frf_kernel_is_the_einsum_bit_for_bit():
     assert project_frf(Hr, E).tobytes() == np.einsum("ai,fab,bj->fij", E, Hr, E).tobytes()
     with pytest.raises(ValueError):
         project_frf(H[:, :2, :2], E)
+
+
+def test_engaged_bins_kernel_is_numpy_sum():
+    """MaterialDepth's count of engaged angle bins per map row (a numba kernel) is
+    material.sum(axis=1) exactly (integer counts), on random, empty and full maps and a
+    non-contiguous input made contiguous."""
+    from robomill.design._kernels import engaged_bins
+    rng = np.random.default_rng(11)
+    for m in (rng.random((7, 360, 53)) < 0.1, np.zeros((2, 360, 5), bool),
+              np.ones((3, 360, 4), bool), (rng.random((5, 360, 40)) < 0.5)[:, :, ::2]):
+        out = np.empty((m.shape[0], m.shape[2]), dtype=np.int64)
+        engaged_bins(np.ascontiguousarray(m), out)
+        assert np.array_equal(out, m.sum(axis=1))

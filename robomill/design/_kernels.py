@@ -7,6 +7,7 @@ numpy expression it replaces in tests/test_design.py.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 
@@ -27,3 +28,18 @@ def congruence(E, H, out):
                     for b in range(m):
                         acc += (E[a, i] * H[f, a, b]) * E[b, j]
                 out[f, i, j] = acc
+
+
+@njit(cache=True)
+def engaged_bins(material, out):
+    """out[k, j] = the number of angle bins of map row j that hold material in the
+    engagement map k: ``material.sum(axis=1)`` of a (K, n_angle, n_s) bool array (an
+    integer count, so exactly numpy's), without numpy's bool-to-int64 buffered reduction."""
+    K, na, ns = material.shape
+    m8 = material.view(np.uint8)  # branch-free: the rows add up as bytes (vectorised)
+    for k in range(K):
+        for j in range(ns):
+            out[k, j] = 0
+        for a in range(na):
+            for j in range(ns):
+                out[k, j] += m8[k, a, j]

@@ -493,10 +493,12 @@ class MaterialDepth:
         self.ap_mm = np.zeros(n_moves)
 
     def __call__(self, shape, steps, chunk) -> None:
+        from ._kernels import engaged_bins
         m = chunk.material  # (k, n_angle, n_s)
         if m.shape[0] == 0:
             return
-        nbins = m.sum(axis=1)  # (k, n_s) engaged angle bins per row
+        nbins = np.empty((m.shape[0], m.shape[2]), dtype=np.int64)
+        engaged_bins(np.ascontiguousarray(m), nbins)  # (k, n_s) engaged angle bins per row
         cuts = np.where(self.lateral[None, :], nbins > self.min_bins, nbins > 0)
         any_row = cuts.any(axis=1)
         j_lo = np.argmax(cuts, axis=1)
